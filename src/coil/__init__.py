@@ -1,0 +1,10 @@
+"""coil: Counterfactual Object Interaction Learning (COIL, AAAI-24) in compact PyTorch.
+
+``import coil`` registers the environments (``coil/StackingBox-v0``) with Gymnasium.
+"""
+
+from coil import envs
+from coil.envs import ENV_IDS
+
+__version__ = "0.1.0"
+__all__ = ["envs", "ENV_IDS", "__version__"]

@@ -1,0 +1,53 @@
+"""Box2D plumbing shared by coil's environments: the world, the walled arena, body snapshots.
+
+Everything here serves exact replay (``get_state`` / ``set_state``) as much as simulation:
+bodies never sleep and warm starting is off, because a snapshot cannot capture either.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+with warnings.catch_warnings():
+    # pybox2d's SWIG wrappers emit these three on import; nothing else is silenced.
+    warnings.filterwarnings("ignore", "builtin type (SwigPyPacked|SwigPyObject|swigvarlink)", DeprecationWarning)
+    import Box2D  # noqa: F401  (registers the SWIG types)
+    from Box2D import b2
+
+# Collision categories: what collides with what is decided by these bits alone.
+CATEGORY_WALL = 0x0001
+CATEGORY_OBJECT = 0x0002
+CATEGORY_AGENT = 0x0004
+
+VELOCITY_ITERATIONS = 8
+POSITION_ITERATIONS = 3
+
+
+def make_world(arena_half: float, wall_thickness: float = 0.5) -> b2.world:
+    """A gravity-free world with four static walls around the square [-arena_half, arena_half]^2."""
+    world = b2.world(gravity=(0.0, 0.0), doSleep=False)
+    world.warmStarting = False  # carried impulses are state that a snapshot cannot restore
+    walls = world.CreateStaticBody(position=(0.0, 0.0))
+    half_len = arena_half + 2 * wall_thickness
+    offset = arena_half + wall_thickness
+    for cx, cy, hx, hy in (
+        (offset, 0.0, wall_thickness, half_len),
+        (-offset, 0.0, wall_thickness, half_len),
+        (0.0, offset, half_len, wall_thickness),
+        (0.0, -offset, half_len, wall_thickness),
+    ):
+        walls.CreatePolygonFixture(
+            box=(hx, hy, (cx, cy), 0.0),
+            categoryBits=CATEGORY_WALL,
+            maskBits=CATEGORY_OBJECT | CATEGORY_AGENT,
+        )
+    return world
+
+
+def after_teleport(world: b2.world) -> None:
+    """Let the broad phase see bodies that were moved by hand before the next ``Step``.
+
+    Box2D only finds new contact pairs at the end of a step, so without this a restored state would
+    miss the contacts the original world had already found, and the two would drift apart.
+    """
+    world.contactManager.FindNewContacts()

@@ -1,0 +1,528 @@
+"""Stacking Box: the 2.5-D stacking environment of COIL (AAAI-24), section "Experiments / Environments".
+
+A cursor moves over a walled floor of equal square boxes; it grabs a box, and a held box moved
+against another box lands on top of that box's stack in the same transition. Heights are integer
+levels, the interaction the paper's goal (A, B) asks for is "A rests directly on B".
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from coil.envs import physics
+from coil.envs.physics import b2
+
+ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
+BOX_HALF = 0.35  # half side of a box at object_size 1.0
+AGENT_RADIUS = 0.1  # the cursor's size against the walls (it passes through boxes)
+MAX_SPEED = 2.0  # cursor speed at |action| = 1, world units per second
+FPS = 10
+DT = 1.0 / FPS
+FLOOR_DAMPING = 4.0  # linear damping of boxes sliding on the floor, 1/s
+BOX_DENSITY = 1.0
+MAX_OBJECT_SIZE = 1.5
+MIN_OBJECT_SIZE = 0.1
+LAYOUT_MARGIN = 0.05  # extra clearance between boxes placed at reset
+OBJECT_COLUMNS = ("x", "y", "z", "vx", "vy", "held")
+AGENT_COLUMNS = ("x", "y", "holding")
+
+
+class StackingBoxEnv(gym.Env):
+    """
+    ## Description
+    A top-down square arena ``[-3, 3]^2`` (world units) holds ``num_objects`` equal square boxes
+    and a cursor. The cursor flies over the boxes (it never collides with them) and can grab the
+    topmost box under it. A held box is lifted and moves with the cursor; when it is moved against
+    another box it is placed on top of that box's stack, within the same transition, and let go.
+    Box heights are integer levels (0 on the floor). Boxes on the floor are Box2D bodies that
+    collide with each other and the walls; a box released on the floor keeps the cursor's
+    velocity and slides (damped), so it can push other boxes; a stack moves with its bottom box.
+    Each episode draws a goal ``(A, B)``: the interaction to make is "A rests directly on B".
+
+    ## Action Space
+    ``Box(-1, 1, (3,), float32)``:
+
+    | index | meaning |
+    |---|---|
+    | 0, 1 | cursor velocity in x and y, times ``MAX_SPEED`` (2 world units per second) |
+    | 2 | grab: a box is held while this is > 0 and released when it is <= 0 |
+
+    Values outside [-1, 1] are clipped. An action of the wrong shape, or with NaN or inf,
+    raises ``ValueError``.
+
+    ## Rules, in the order they apply within a step
+    1. **Release.** If grab <= 0 a held box is let go. If it still overlaps the box it rested on
+       when grabbed, it settles back on that box's top (snapped to its x, y); otherwise it lands on
+       the floor with the cursor's velocity.
+    2. **Grab.** If grab > 0 and nothing is held, the topmost box whose footprint contains the
+       cursor becomes held (nothing happens if there is none). A grabbed box keeps resting on its
+       support until it is moved off it.
+    3. **Physics.** The cursor moves at the commanded velocity (stopped by the walls); the world
+       steps by ``1 / FPS`` seconds; the held box follows the cursor at the offset it was grabbed
+       with (kept inside the arena); every stacked box takes the x, y of its support.
+    4. **Falling.** A box whose support has moved away from under it (footprints no longer
+       overlap) falls to the level below: a held box slid off its support is carried at level 0.
+    5. **Stacking.** If the held box now overlaps a box it did not overlap before the step, it is
+       placed on top of that box's stack (the one with the largest overlap if several), snapped
+       to its x, y, and let go. With grab still > 0 it may be grabbed again on the next step,
+       which leaves it resting where it is until it is moved off.
+
+    ## Observation Space
+    ``Dict`` with
+
+    - ``"objects"``: float32 ``(N, 6)``, one row per box: ``x``, ``y`` (world units, the box
+      centre), ``z`` (stack level: 0 on the floor, 1 on top of one box, ...), ``vx``, ``vy`` (world
+      units per second; a stacked box reports its stack's velocity, a held one the cursor's),
+      ``held`` (1.0 for the held box, else 0.0).
+    - ``"agent"``: float32 ``(3,)``: cursor ``x``, ``y`` and ``holding`` (1.0 while a box is held).
+    - ``"goal"``: ``MultiDiscrete([N, N])``, the pair ``(A, B)``, ``A != B``.
+
+    ## Rewards
+    1.0 on every step at which A rests directly on B (the paper's sparse ground truth, Sparse-GT),
+    else 0.0.
+
+    ## Starting State
+    Boxes on the floor at uniformly random, non-overlapping positions; the cursor at a uniformly
+    random position; the goal drawn uniformly among ordered pairs of distinct boxes.
+    ``reset(options={"goal": (A, B), "layout": {"objects": (N, 2) xy, "agent": (2,) xy}})`` fixes
+    either or both.
+
+    ## Episode End
+    No termination. Truncation after ``max_episode_steps`` (100 when made with ``gym.make``).
+
+    ## Info
+    ``"is_success"`` (A rests directly on B), ``"support"`` (int64 ``(N,)``: the box each box rests
+    on, -1 for the floor), ``"held"`` (index of the held box, or -1).
+
+    ## Arguments
+    ``num_objects`` (2 to 8, default 4), ``object_size`` (scale of the box side, default 1.0, in
+    [0.1, 1.5]), ``render_mode`` (``"rgb_array"`` or ``"human"``).
+
+    ## Replay
+    ``env.unwrapped.get_state()`` returns a snapshot and ``set_state(state)`` restores it, on this
+    env or on another one made with the same arguments: stepping from the restored state repeats
+    the original's observations.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
+
+    def __init__(self, num_objects: int = 4, object_size: float = 1.0, render_mode: str | None = None):
+        if not isinstance(num_objects, (int, np.integer)) or not 2 <= num_objects <= 8:
+            raise ValueError(f"num_objects must be an integer from 2 to 8, got {num_objects!r}")
+        if not MIN_OBJECT_SIZE <= float(object_size) <= MAX_OBJECT_SIZE:
+            raise ValueError(
+                f"object_size must be in [{MIN_OBJECT_SIZE}, {MAX_OBJECT_SIZE}], got {object_size!r}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.num_objects = n = int(num_objects)
+        self.object_size = float(object_size)
+        self.half = BOX_HALF * self.object_size
+        self.render_mode = render_mode
+
+        inf = np.inf
+        obj_low = np.array([-ARENA_HALF, -ARENA_HALF, 0, -inf, -inf, 0], dtype=np.float32)
+        obj_high = np.array([ARENA_HALF, ARENA_HALF, n - 1, inf, inf, 1], dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "objects": spaces.Box(np.tile(obj_low, (n, 1)), np.tile(obj_high, (n, 1)), dtype=np.float32),
+                "agent": spaces.Box(
+                    np.array([-ARENA_HALF, -ARENA_HALF, 0], dtype=np.float32),
+                    np.array([ARENA_HALF, ARENA_HALF, 1], dtype=np.float32),
+                    dtype=np.float32,
+                ),
+                "goal": spaces.MultiDiscrete([n, n]),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+
+        self._world = None
+        self._canvas = None
+
+    # ----- world -----------------------------------------------------------------------------
+
+    def _build_world(self) -> None:
+        """A fresh world each episode, so that an episode never depends on the previous one."""
+        self._world = world = physics.make_world(ARENA_HALF)
+        self._boxes = []
+        for _ in range(self.num_objects):
+            body = world.CreateDynamicBody(
+                position=(0.0, 0.0), fixedRotation=True, allowSleep=False, linearDamping=FLOOR_DAMPING
+            )
+            body.CreatePolygonFixture(
+                box=(self.half, self.half),
+                density=BOX_DENSITY,
+                friction=0.3,
+                categoryBits=physics.CATEGORY_OBJECT,
+                maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
+            )
+            self._boxes.append(body)
+        self._agent = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
+        self._agent.CreateCircleFixture(
+            radius=AGENT_RADIUS,
+            density=1.0,
+            categoryBits=physics.CATEGORY_AGENT,
+            maskBits=physics.CATEGORY_WALL,
+        )
+        n = self.num_objects
+        self._xy = np.zeros((n, 2))  # box centres (the truth for lifted boxes; read back for floor ones)
+        self._vel = np.zeros((n, 2))
+        self._support = np.full(n, -1, dtype=np.int64)
+        self._held = -1
+        self._held_offset = (0.0, 0.0)
+        self._touching: frozenset[int] = frozenset()  # boxes the held box overlapped after the last step
+        self._agent_xy = (0.0, 0.0)
+        self._agent_vel = (0.0, 0.0)
+
+    def _on_floor(self, i: int) -> bool:
+        return self._support[i] < 0 and i != self._held
+
+    def _sync_bodies(self) -> None:
+        """Write the bookkeeping into Box2D: floor boxes are simulated, lifted ones are not."""
+        for i, body in enumerate(self._boxes):
+            body.active = self._on_floor(i)
+            body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
+            body.linearVelocity = (float(self._vel[i, 0]), float(self._vel[i, 1]))
+        self._agent.transform = (self._agent_xy, 0.0)
+        self._agent.linearVelocity = self._agent_vel
+        physics.after_teleport(self._world)
+
+    # ----- geometry on footprints --------------------------------------------------------------
+
+    def _overlap_area(self, i: int, j: int) -> float:
+        """Area shared by the footprints of boxes i and j (0 if they only touch or are apart)."""
+        side = 2.0 * self.half
+        dx = side - abs(self._xy[i, 0] - self._xy[j, 0])
+        dy = side - abs(self._xy[i, 1] - self._xy[j, 1])
+        return dx * dy if dx > 0.0 and dy > 0.0 else 0.0
+
+    def levels(self) -> np.ndarray:
+        """Stack level of every box: 0 on the floor, 1 + the level of its support otherwise."""
+        z = np.zeros(self.num_objects, dtype=np.int64)
+        for i in range(self.num_objects):
+            k, s = 0, self._support[i]
+            while s >= 0:
+                k, s = k + 1, self._support[s]
+            z[i] = k
+        return z
+
+    def _top_of_stack(self, i: int) -> int:
+        """The box at the top of the stack that box i belongs to (the held box excluded)."""
+        above = {int(s): j for j, s in enumerate(self._support) if s >= 0 and j != self._held}
+        while i in above:
+            i = above[i]
+        return i
+
+    def _stack_order(self) -> list[int]:
+        """Boxes sorted bottom-up, so that each support is updated before what rests on it."""
+        z = self.levels()
+        return sorted(range(self.num_objects), key=lambda i: z[i])
+
+    # ----- the rules -------------------------------------------------------------------------
+
+    def _release(self, vx: float, vy: float) -> None:
+        i, self._held = self._held, -1
+        self._touching = frozenset()
+        s = self._support[i]
+        body = self._boxes[i]
+        if s >= 0:
+            self._xy[i] = self._xy[s]
+            return
+        body.active = True
+        body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
+        body.linearVelocity = (vx, vy)
+
+    def _grab(self) -> None:
+        ax, ay = self._agent_xy
+        h = self.half
+        under = [
+            i
+            for i in range(self.num_objects)
+            if abs(self._xy[i, 0] - ax) <= h and abs(self._xy[i, 1] - ay) <= h
+        ]
+        if not under:
+            return
+        z = self.levels()
+        i = max(under, key=lambda k: (z[k], -k))
+        self._held = i
+        self._held_offset = (self._xy[i, 0] - ax, self._xy[i, 1] - ay)
+        self._boxes[i].active = False
+        self._touching = frozenset(j for j in range(self.num_objects) if j != i and self._overlap_area(i, j) > 0.0)
+
+    def _place_held(self) -> None:
+        i = self._held
+        now = [j for j in range(self.num_objects) if j != i and self._overlap_area(i, j) > 0.0]
+        new = [j for j in now if j not in self._touching]
+        if not new:
+            self._touching = frozenset(now)
+            return
+        target = self._top_of_stack(max(new, key=lambda j: (self._overlap_area(i, j), -j)))
+        self._support[i] = target
+        self._xy[i] = self._xy[target]
+        self._held = -1
+        self._touching = frozenset()
+
+    def step(self, action):
+        if self._world is None:
+            raise RuntimeError("call reset() before step()")
+        vx, vy, grab = _check_action(action)
+        vx, vy = MAX_SPEED * vx, MAX_SPEED * vy
+
+        if self._held >= 0 and grab <= 0.0:
+            self._release(vx, vy)
+        if self._held < 0 and grab > 0.0:
+            self._grab()
+
+        self._agent.linearVelocity = (vx, vy)
+        self._world.Step(DT, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS)
+        p = self._agent.position
+        self._agent_xy = (p.x, p.y)
+        v = self._agent.linearVelocity
+        self._agent_vel = (v.x, v.y)
+
+        for i, body in enumerate(self._boxes):
+            if self._on_floor(i):
+                self._xy[i] = body.position
+                self._vel[i] = body.linearVelocity
+        if self._held >= 0:
+            lim = ARENA_HALF - self.half
+            i = self._held
+            self._xy[i, 0] = min(lim, max(-lim, self._agent_xy[0] + self._held_offset[0]))
+            self._xy[i, 1] = min(lim, max(-lim, self._agent_xy[1] + self._held_offset[1]))
+            self._vel[i] = self._agent_vel
+        for i in self._stack_order():
+            s = self._support[i]
+            if s < 0:
+                continue
+            if i == self._held:
+                if self._overlap_area(i, s) <= 0.0:
+                    self._support[i] = -1  # slid off: carried at level 0 from now on
+                continue
+            self._xy[i] = self._xy[s]
+            self._vel[i] = self._vel[s]
+        if self._held >= 0:
+            self._place_held()
+
+        obs = self._observation()
+        success = self._is_success()
+        return obs, float(success), False, False, self._info(success)
+
+    # ----- observation, reward, info ---------------------------------------------------------
+
+    def _is_success(self) -> bool:
+        a, b = self._goal
+        return bool(self._support[a] == b)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        objects = np.empty((self.num_objects, 6), dtype=np.float32)
+        objects[:, 0:2] = self._xy
+        objects[:, 2] = self.levels()
+        objects[:, 3:5] = self._vel
+        objects[:, 5] = 0.0
+        if self._held >= 0:
+            objects[self._held, 5] = 1.0
+        agent = np.array([self._agent_xy[0], self._agent_xy[1], float(self._held >= 0)], dtype=np.float32)
+        return {"objects": objects, "agent": agent, "goal": self._goal.copy()}
+
+    def _info(self, success: bool) -> dict[str, Any]:
+        return {"is_success": success, "support": self._support.copy(), "held": self._held}
+
+    # ----- reset -----------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        goal, layout = _check_options(options, self.num_objects)
+        rng = self.np_random
+        n = self.num_objects
+        if goal is None:
+            a, b = rng.choice(n, size=2, replace=False)
+            goal = (int(a), int(b))
+        objects = layout.get("objects") if layout else None
+        agent = layout.get("agent") if layout else None
+        if objects is None:
+            objects = self._random_layout(rng)
+        else:
+            self._check_layout(objects)
+        if agent is None:
+            lim = ARENA_HALF - AGENT_RADIUS
+            agent = rng.uniform(-lim, lim, size=2)
+        elif np.any(np.abs(agent) > ARENA_HALF - AGENT_RADIUS):
+            raise ValueError(f"layout 'agent' must lie within +-{ARENA_HALF - AGENT_RADIUS} world units")
+
+        self._build_world()
+        self._goal = np.array(goal, dtype=np.int64)
+        self._xy[:] = objects
+        self._agent_xy = (float(agent[0]), float(agent[1]))
+        self._sync_bodies()
+        obs = self._observation()
+        if self.render_mode == "human":
+            self.render()
+        return obs, self._info(self._is_success())
+
+    def _random_layout(self, rng: np.random.Generator) -> np.ndarray:
+        lim = ARENA_HALF - self.half - LAYOUT_MARGIN
+        min_gap = 2.0 * self.half + LAYOUT_MARGIN
+        for _ in range(100):
+            xy = []
+            for _ in range(2000):
+                p = rng.uniform(-lim, lim, size=2)
+                if all(max(abs(p[0] - q[0]), abs(p[1] - q[1])) >= min_gap for q in xy):
+                    xy.append(p)
+                    if len(xy) == self.num_objects:
+                        return np.array(xy)
+        raise RuntimeError("could not place the boxes without overlap; lower object_size")
+
+    def _check_layout(self, objects: np.ndarray) -> None:
+        lim = ARENA_HALF - self.half
+        if np.any(np.abs(objects) > lim + 1e-9):
+            raise ValueError(f"layout 'objects' must keep every box inside the arena: |x|, |y| <= {lim:.3f}")
+        side = 2.0 * self.half
+        for i in range(self.num_objects):
+            for j in range(i):
+                if np.all(np.abs(objects[i] - objects[j]) < side):
+                    raise ValueError(
+                        f"layout 'objects': boxes {j} and {i} overlap (their centres are closer than "
+                        f"the box side {side:.3f} in both x and y)"
+                    )
+
+    # ----- snapshots -------------------------------------------------------------------------
+
+    def get_state(self) -> dict[str, Any]:
+        """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
+        if self._world is None:
+            raise RuntimeError("call reset() before get_state()")
+        for i, body in enumerate(self._boxes):
+            if self._on_floor(i):  # exact Box2D values, not the float32 observation
+                self._xy[i] = body.position
+                self._vel[i] = body.linearVelocity
+        return {
+            "num_objects": self.num_objects,
+            "object_size": self.object_size,
+            "goal": self._goal.copy(),
+            "xy": self._xy.copy(),
+            "vel": self._vel.copy(),
+            "support": self._support.copy(),
+            "held": self._held,
+            "held_offset": tuple(self._held_offset),
+            "touching": tuple(sorted(self._touching)),
+            "agent_xy": tuple(self._agent_xy),
+            "agent_vel": tuple(self._agent_vel),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments)."""
+        if state.get("num_objects") != self.num_objects or state.get("object_size") != self.object_size:
+            raise ValueError(
+                "state was taken from an env with num_objects="
+                f"{state.get('num_objects')}, object_size={state.get('object_size')}; this env has "
+                f"num_objects={self.num_objects}, object_size={self.object_size}"
+            )
+        if self._world is None:
+            self._build_world()
+        self._goal = np.array(state["goal"], dtype=np.int64)
+        self._xy[:] = state["xy"]
+        self._vel[:] = state["vel"]
+        self._support[:] = state["support"]
+        self._held = int(state["held"])
+        self._held_offset = tuple(state["held_offset"])
+        self._touching = frozenset(state["touching"])
+        self._agent_xy = tuple(state["agent_xy"])
+        self._agent_vel = tuple(state["agent_vel"])
+        self._sync_bodies()
+
+    def __getstate__(self):
+        return {
+            "kwargs": {"num_objects": self.num_objects, "object_size": self.object_size, "render_mode": self.render_mode},
+            "sim": self.get_state() if self._world is not None else None,
+            "np_random": self._np_random.bit_generator.state if self._np_random is not None else None,
+        }
+
+    def __setstate__(self, saved):
+        self.__init__(**saved["kwargs"])
+        if saved["np_random"] is not None:
+            rng = np.random.Generator(getattr(np.random, saved["np_random"]["bit_generator"])())
+            rng.bit_generator.state = saved["np_random"]
+            self._np_random = rng
+        if saved["sim"] is not None:
+            self.set_state(saved["sim"])
+
+    # ----- rendering -------------------------------------------------------------------------
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn('render() was called without a render_mode; make the env with render_mode="rgb_array"')
+            return None
+        if self._world is None:
+            raise RuntimeError("call reset() before render()")
+        from coil.envs import rendering
+
+        if self._canvas is None:
+            self._canvas = rendering.Canvas(ARENA_HALF, 480, self.render_mode)
+        canvas = self._canvas
+        canvas.clear()
+        z = self.levels()
+        a, b = self._goal
+        lift = 0.06 * self.half  # each level is drawn a little up and to the left
+        h = self.half
+        for i in sorted(range(self.num_objects), key=lambda k: (k == self._held, z[k])):
+            base = rendering.GOAL_A if i == a else rendering.GOAL_B if i == b else rendering.OTHER
+            level = int(z[i]) + (1 if i == self._held else 0)
+            cx, cy = self._xy[i] + np.array([-lift, lift]) * level
+            corners = np.array([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h]])
+            canvas.polygon(corners, rendering.shade(base, level), outline=(30, 30, 30), width=2)
+        ax, ay = self._agent_xy
+        canvas.circle(ax, ay, AGENT_RADIUS * 1.5, rendering.AGENT, width=0 if self._held >= 0 else 3)
+        return canvas.show(self.metadata["render_fps"])
+
+    def close(self):
+        if self._canvas is not None:
+            self._canvas.close()
+            self._canvas = None
+
+
+def _check_action(action) -> tuple[float, float, float]:
+    arr = np.asarray(action, dtype=np.float64)
+    if arr.shape != (3,):
+        raise ValueError(f"action must have shape (3,) (vx, vy, grab), got shape {arr.shape}")
+    vx, vy, grab = arr.tolist()
+    if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(grab)):
+        raise ValueError(f"action must be finite, got {arr.tolist()}")
+    return min(1.0, max(-1.0, vx)), min(1.0, max(-1.0, vy)), grab
+
+
+def _check_options(options: dict | None, n: int):
+    """Validate reset options; return (goal or None, layout dict or None)."""
+    if options is None:
+        return None, None
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict with keys 'goal' and/or 'layout', got {type(options).__name__}")
+    unknown = set(options) - {"goal", "layout"}
+    if unknown:
+        raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'goal', 'layout'")
+    goal = options.get("goal")
+    if goal is not None:
+        g = np.asarray(goal)
+        if g.shape != (2,) or g.dtype.kind not in "iu" or not (0 <= g.min() and g.max() < n) or g[0] == g[1]:
+            raise ValueError(f"options['goal'] must be two different box indices in [0, {n}), got {goal!r}")
+        goal = (int(g[0]), int(g[1]))
+    layout = options.get("layout")
+    if layout is not None:
+        if not isinstance(layout, dict) or set(layout) - {"objects", "agent"}:
+            raise ValueError("options['layout'] must be a dict with keys 'objects' ((N, 2) xy) and/or 'agent' ((2,) xy)")
+        layout = dict(layout)
+        if layout.get("objects") is not None:
+            obj = np.asarray(layout["objects"], dtype=np.float64)
+            if obj.shape != (n, 2) or not np.all(np.isfinite(obj)):
+                raise ValueError(f"layout 'objects' must be a finite (N, 2) = ({n}, 2) array of x, y, got shape {obj.shape}")
+            layout["objects"] = obj
+        if layout.get("agent") is not None:
+            ag = np.asarray(layout["agent"], dtype=np.float64)
+            if ag.shape != (2,) or not np.all(np.isfinite(ag)):
+                raise ValueError(f"layout 'agent' must be a finite (2,) array of x, y, got shape {ag.shape}")
+            layout["agent"] = ag
+    return goal, layout
