@@ -170,20 +170,29 @@ class StackingBoxEnv(gym.Env):
             maskBits=physics.CATEGORY_WALL,
         )
         n = self.num_objects
-        self._xy = np.zeros((n, 2))  # box centres (the truth for lifted boxes; read back for floor ones)
-        self._vel = np.zeros((n, 2))
+        # One row per box, the observation's columns in float64. Floor boxes are read back from
+        # Box2D after every step; for lifted boxes (held or stacked) these rows are the truth.
+        self._objects = np.zeros((n, len(OBJECT_COLUMNS)))
+        self._xy = self._objects[:, 0:2]  # views into _objects
+        self._vel = self._objects[:, 3:5]
         self._support = np.full(n, -1, dtype=np.int64)
+        self._bottom_up = list(range(n))  # boxes sorted by level, kept by _restack()
         self._held = -1
         self._held_offset = (0.0, 0.0)
         self._touching: frozenset[int] = frozenset()  # boxes the held box overlapped after the last step
         self._agent_xy = (0.0, 0.0)
         self._agent_vel = (0.0, 0.0)
 
+    def _set_goal(self, goal) -> None:
+        self._goal = np.array(goal, dtype=np.int64)
+        self._goal_a, self._goal_b = int(goal[0]), int(goal[1])
+
     def _on_floor(self, i: int) -> bool:
         return self._support[i] < 0 and i != self._held
 
     def _sync_bodies(self) -> None:
         """Write the bookkeeping into Box2D: floor boxes are simulated, lifted ones are not."""
+        self._restack()
         for i, body in enumerate(self._boxes):
             body.active = self._on_floor(i)
             body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
@@ -203,13 +212,21 @@ class StackingBoxEnv(gym.Env):
 
     def levels(self) -> np.ndarray:
         """Stack level of every box: 0 on the floor, 1 + the level of its support otherwise."""
-        z = np.zeros(self.num_objects, dtype=np.int64)
+        return self._objects[:, 2].astype(np.int64)
+
+    def _restack(self) -> None:
+        """Recompute the levels, the held flags and the bottom-up order after a change of support."""
+        z = []
         for i in range(self.num_objects):
             k, s = 0, self._support[i]
             while s >= 0:
                 k, s = k + 1, self._support[s]
-            z[i] = k
-        return z
+            z.append(k)
+        self._objects[:, 2] = z
+        self._objects[:, 5] = 0.0
+        if self._held >= 0:
+            self._objects[self._held, 5] = 1.0
+        self._bottom_up = sorted(range(self.num_objects), key=z.__getitem__)
 
     def _top_of_stack(self, i: int) -> int:
         """The box at the top of the stack that box i belongs to (the held box excluded)."""
@@ -217,11 +234,6 @@ class StackingBoxEnv(gym.Env):
         while i in above:
             i = above[i]
         return i
-
-    def _stack_order(self) -> list[int]:
-        """Boxes sorted bottom-up, so that each support is updated before what rests on it."""
-        z = self.levels()
-        return sorted(range(self.num_objects), key=lambda i: z[i])
 
     # ----- the rules -------------------------------------------------------------------------
 
@@ -232,10 +244,12 @@ class StackingBoxEnv(gym.Env):
         body = self._boxes[i]
         if s >= 0:
             self._xy[i] = self._xy[s]
+            self._restack()
             return
         body.active = True
         body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
         body.linearVelocity = (vx, vy)
+        self._restack()
 
     def _grab(self) -> None:
         ax, ay = self._agent_xy
@@ -253,6 +267,7 @@ class StackingBoxEnv(gym.Env):
         self._held_offset = (self._xy[i, 0] - ax, self._xy[i, 1] - ay)
         self._boxes[i].active = False
         self._touching = frozenset(j for j in range(self.num_objects) if j != i and self._overlap_area(i, j) > 0.0)
+        self._restack()
 
     def _place_held(self) -> None:
         i = self._held
@@ -266,6 +281,7 @@ class StackingBoxEnv(gym.Env):
         self._xy[i] = self._xy[target]
         self._held = -1
         self._touching = frozenset()
+        self._restack()
 
     def step(self, action):
         if self._world is None:
@@ -285,23 +301,21 @@ class StackingBoxEnv(gym.Env):
         v = self._agent.linearVelocity
         self._agent_vel = (v.x, v.y)
 
-        for i, body in enumerate(self._boxes):
-            if self._on_floor(i):
-                self._xy[i] = body.position
-                self._vel[i] = body.linearVelocity
+        self._read_floor_boxes()
         if self._held >= 0:
             lim = ARENA_HALF - self.half
             i = self._held
             self._xy[i, 0] = min(lim, max(-lim, self._agent_xy[0] + self._held_offset[0]))
             self._xy[i, 1] = min(lim, max(-lim, self._agent_xy[1] + self._held_offset[1]))
             self._vel[i] = self._agent_vel
-        for i in self._stack_order():
+        for i in self._bottom_up:
             s = self._support[i]
             if s < 0:
                 continue
             if i == self._held:
                 if self._overlap_area(i, s) <= 0.0:
                     self._support[i] = -1  # slid off: carried at level 0 from now on
+                    self._restack()
                 continue
             self._xy[i] = self._xy[s]
             self._vel[i] = self._vel[s]
@@ -314,20 +328,20 @@ class StackingBoxEnv(gym.Env):
 
     # ----- observation, reward, info ---------------------------------------------------------
 
+    def _read_floor_boxes(self) -> None:
+        """Copy the simulated boxes' positions and velocities out of Box2D."""
+        for i, body in enumerate(self._boxes):
+            if self._support[i] < 0 and i != self._held:
+                p, v = body.position, body.linearVelocity
+                row = self._objects[i]
+                row[0], row[1], row[3], row[4] = p.x, p.y, v.x, v.y
+
     def _is_success(self) -> bool:
-        a, b = self._goal
-        return bool(self._support[a] == b)
+        return bool(self._support[self._goal_a] == self._goal_b)
 
     def _observation(self) -> dict[str, np.ndarray]:
-        objects = np.empty((self.num_objects, 6), dtype=np.float32)
-        objects[:, 0:2] = self._xy
-        objects[:, 2] = self.levels()
-        objects[:, 3:5] = self._vel
-        objects[:, 5] = 0.0
-        if self._held >= 0:
-            objects[self._held, 5] = 1.0
         agent = np.array([self._agent_xy[0], self._agent_xy[1], float(self._held >= 0)], dtype=np.float32)
-        return {"objects": objects, "agent": agent, "goal": self._goal.copy()}
+        return {"objects": self._objects.astype(np.float32), "agent": agent, "goal": self._goal.copy()}
 
     def _info(self, success: bool) -> dict[str, Any]:
         return {"is_success": success, "support": self._support.copy(), "held": self._held}
@@ -355,7 +369,7 @@ class StackingBoxEnv(gym.Env):
             raise ValueError(f"layout 'agent' must lie within +-{ARENA_HALF - AGENT_RADIUS} world units")
 
         self._build_world()
-        self._goal = np.array(goal, dtype=np.int64)
+        self._set_goal(goal)
         self._xy[:] = objects
         self._agent_xy = (float(agent[0]), float(agent[1]))
         self._sync_bodies()
@@ -396,10 +410,7 @@ class StackingBoxEnv(gym.Env):
         """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
         if self._world is None:
             raise RuntimeError("call reset() before get_state()")
-        for i, body in enumerate(self._boxes):
-            if self._on_floor(i):  # exact Box2D values, not the float32 observation
-                self._xy[i] = body.position
-                self._vel[i] = body.linearVelocity
+        self._read_floor_boxes()  # exact Box2D values, not the float32 observation
         return {
             "num_objects": self.num_objects,
             "object_size": self.object_size,
@@ -424,7 +435,7 @@ class StackingBoxEnv(gym.Env):
             )
         if self._world is None:
             self._build_world()
-        self._goal = np.array(state["goal"], dtype=np.int64)
+        self._set_goal(state["goal"])
         self._xy[:] = state["xy"]
         self._vel[:] = state["vel"]
         self._support[:] = state["support"]
