@@ -7,14 +7,13 @@ levels, the interaction the paper's goal (A, B) asks for is "A rests directly on
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from coil.envs import physics
+from coil.envs import physics, validation
 from coil.envs.physics import b2
 
 ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
@@ -26,10 +25,15 @@ DT = 1.0 / FPS
 FLOOR_DAMPING = 4.0  # linear damping of boxes sliding on the floor, 1/s
 BOX_DENSITY = 1.0
 MAX_OBJECT_SIZE = 1.5
-MIN_OBJECT_SIZE = 0.1
+MIN_OBJECT_SIZE = 0.25
+# Footprints must overlap by more than this (in x and in y) to count as overlapping: boxes resting
+# against each other sit about 0.015 apart, and a sliding one may sink a few thousandths in.
+OVERLAP_TOLERANCE = 0.02
 LAYOUT_MARGIN = 0.05  # extra clearance between boxes placed at reset
 OBJECT_COLUMNS = ("x", "y", "z", "vx", "vy", "held")
 AGENT_COLUMNS = ("x", "y", "holding")
+ACTION_COLUMNS = ("vx", "vy", "grab")
+LAYOUT_COLUMNS = ("x", "y")
 
 
 class StackingBoxEnv(gym.Env):
@@ -101,7 +105,7 @@ class StackingBoxEnv(gym.Env):
 
     ## Arguments
     ``num_objects`` (2 to 8, default 4), ``object_size`` (scale of the box side, default 1.0, in
-    [0.1, 1.5]), ``render_mode`` (``"rgb_array"`` or ``"human"``).
+    [0.25, 1.5]), ``render_mode`` (``"rgb_array"`` or ``"human"``).
 
     ## Replay
     ``env.unwrapped.get_state()`` returns a snapshot and ``set_state(state)`` restores it, on this
@@ -125,9 +129,10 @@ class StackingBoxEnv(gym.Env):
         self.half = BOX_HALF * self.object_size
         self.render_mode = render_mode
 
-        inf = np.inf
-        obj_low = np.array([-ARENA_HALF, -ARENA_HALF, 0, -inf, -inf, 0], dtype=np.float32)
-        obj_high = np.array([ARENA_HALF, ARENA_HALF, n - 1, inf, inf, 1], dtype=np.float32)
+        # Nothing moves faster than the cursor's diagonal speed: collisions are inelastic.
+        vmax = 2.0 * MAX_SPEED
+        obj_low = np.array([-ARENA_HALF, -ARENA_HALF, 0, -vmax, -vmax, 0], dtype=np.float32)
+        obj_high = np.array([ARENA_HALF, ARENA_HALF, n - 1, vmax, vmax, 1], dtype=np.float32)
         self.observation_space = spaces.Dict(
             {
                 "objects": spaces.Box(np.tile(obj_low, (n, 1)), np.tile(obj_high, (n, 1)), dtype=np.float32),
@@ -151,8 +156,14 @@ class StackingBoxEnv(gym.Env):
         self._world = world = physics.make_world(ARENA_HALF)
         self._boxes = []
         for _ in range(self.num_objects):
+            # bullet: continuous collision between boxes, so a box thrown at 0.3 units per step
+            # stops at the other's face instead of sinking into it for a step
             body = world.CreateDynamicBody(
-                position=(0.0, 0.0), fixedRotation=True, allowSleep=False, linearDamping=FLOOR_DAMPING
+                position=(0.0, 0.0),
+                fixedRotation=True,
+                allowSleep=False,
+                linearDamping=FLOOR_DAMPING,
+                bullet=True,
             )
             body.CreatePolygonFixture(
                 box=(self.half, self.half),
@@ -204,11 +215,12 @@ class StackingBoxEnv(gym.Env):
     # ----- geometry on footprints --------------------------------------------------------------
 
     def _overlap_area(self, i: int, j: int) -> float:
-        """Area shared by the footprints of boxes i and j (0 if they only touch or are apart)."""
+        """Area shared by the footprints of boxes i and j; 0 unless they overlap by more than
+        ``OVERLAP_TOLERANCE`` in both x and y (touching is not overlapping)."""
         side = 2.0 * self.half
         dx = side - abs(self._xy[i, 0] - self._xy[j, 0])
         dy = side - abs(self._xy[i, 1] - self._xy[j, 1])
-        return dx * dy if dx > 0.0 and dy > 0.0 else 0.0
+        return dx * dy if dx > OVERLAP_TOLERANCE and dy > OVERLAP_TOLERANCE else 0.0
 
     def levels(self) -> np.ndarray:
         """Stack level of every box: 0 on the floor, 1 + the level of its support otherwise."""
@@ -266,7 +278,11 @@ class StackingBoxEnv(gym.Env):
         self._held = i
         self._held_offset = (self._xy[i, 0] - ax, self._xy[i, 1] - ay)
         self._boxes[i].active = False
-        self._touching = frozenset(j for j in range(self.num_objects) if j != i and self._overlap_area(i, j) > 0.0)
+        below, s = [], self._support[i]  # the stack it rests on is not "moved against"
+        while s >= 0:
+            below.append(int(s))
+            s = self._support[s]
+        self._touching = frozenset(below)
         self._restack()
 
     def _place_held(self) -> None:
@@ -286,7 +302,7 @@ class StackingBoxEnv(gym.Env):
     def step(self, action):
         if self._world is None:
             raise RuntimeError("call reset() before step()")
-        vx, vy, grab = _check_action(action)
+        vx, vy, grab = validation.check_action(action, ACTION_COLUMNS)
         vx, vy = MAX_SPEED * vx, MAX_SPEED * vy
 
         if self._held >= 0 and grab <= 0.0:
@@ -350,7 +366,7 @@ class StackingBoxEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        goal, layout = _check_options(options, self.num_objects)
+        goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS)
         rng = self.np_random
         n = self.num_objects
         if goal is None:
@@ -494,46 +510,3 @@ class StackingBoxEnv(gym.Env):
         if self._canvas is not None:
             self._canvas.close()
             self._canvas = None
-
-
-def _check_action(action) -> tuple[float, float, float]:
-    arr = np.asarray(action, dtype=np.float64)
-    if arr.shape != (3,):
-        raise ValueError(f"action must have shape (3,) (vx, vy, grab), got shape {arr.shape}")
-    vx, vy, grab = arr.tolist()
-    if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(grab)):
-        raise ValueError(f"action must be finite, got {arr.tolist()}")
-    return min(1.0, max(-1.0, vx)), min(1.0, max(-1.0, vy)), grab
-
-
-def _check_options(options: dict | None, n: int):
-    """Validate reset options; return (goal or None, layout dict or None)."""
-    if options is None:
-        return None, None
-    if not isinstance(options, dict):
-        raise ValueError(f"options must be a dict with keys 'goal' and/or 'layout', got {type(options).__name__}")
-    unknown = set(options) - {"goal", "layout"}
-    if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'goal', 'layout'")
-    goal = options.get("goal")
-    if goal is not None:
-        g = np.asarray(goal)
-        if g.shape != (2,) or g.dtype.kind not in "iu" or not (0 <= g.min() and g.max() < n) or g[0] == g[1]:
-            raise ValueError(f"options['goal'] must be two different box indices in [0, {n}), got {goal!r}")
-        goal = (int(g[0]), int(g[1]))
-    layout = options.get("layout")
-    if layout is not None:
-        if not isinstance(layout, dict) or set(layout) - {"objects", "agent"}:
-            raise ValueError("options['layout'] must be a dict with keys 'objects' ((N, 2) xy) and/or 'agent' ((2,) xy)")
-        layout = dict(layout)
-        if layout.get("objects") is not None:
-            obj = np.asarray(layout["objects"], dtype=np.float64)
-            if obj.shape != (n, 2) or not np.all(np.isfinite(obj)):
-                raise ValueError(f"layout 'objects' must be a finite (N, 2) = ({n}, 2) array of x, y, got shape {obj.shape}")
-            layout["objects"] = obj
-        if layout.get("agent") is not None:
-            ag = np.asarray(layout["agent"], dtype=np.float64)
-            if ag.shape != (2,) or not np.all(np.isfinite(ag)):
-                raise ValueError(f"layout 'agent' must be a finite (2,) array of x, y, got shape {ag.shape}")
-            layout["agent"] = ag
-    return goal, layout

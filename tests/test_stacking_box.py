@@ -1,0 +1,260 @@
+"""Stacking Box's rules, each on a hand-made situation, its invariants under long random play,
+and the scripted pilot that stacks A on B."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import coil  # noqa: F401  (registers the environments)
+from coil.envs import stacking_box as sb
+from coil.envs.pilots import stacking_pilot
+
+H = sb.BOX_HALF
+STEP = sb.MAX_SPEED * sb.DT  # cursor travel per step at full speed
+
+
+def make(layout, agent, goal=(0, 1)):
+    env = gym.make("coil/StackingBox-v0", num_objects=len(layout)).unwrapped
+    obs, info = env.reset(
+        seed=0, options={"goal": goal, "layout": {"objects": np.array(layout, float), "agent": np.array(agent, float)}}
+    )
+    return env, obs, info
+
+
+def act(vx=0.0, vy=0.0, grab=-1.0):
+    return np.array([vx, vy, grab], dtype=np.float32)
+
+
+def fly_to(env, xy, grab=-1.0, max_steps=60):
+    """Move the cursor to ``xy`` (without overshooting) and return the last observation."""
+    for _ in range(max_steps):
+        obs = env._observation()
+        d = np.asarray(xy) - obs["agent"][:2]
+        if np.abs(d).max() < 1e-4:
+            return obs
+        env.step(act(*np.clip(d / STEP, -1, 1), grab))
+    raise AssertionError("cursor never arrived")
+
+
+def carry(env, i, target, max_steps=100):
+    """Grab box i (flying to it first) and move it straight at the centre of box ``target``."""
+    info = None
+    for _ in range(max_steps):
+        obs = env._observation()
+        xy, agent = obs["objects"][:, :2], obs["agent"]
+        if obs["objects"][i, 5] < 0.5:
+            d = xy[i] - agent[:2]
+            grab = 1.0 if np.abs(d).max() < 0.5 * STEP else -1.0
+        else:
+            d, grab = xy[target] - xy[i], 1.0
+        v = d / max(np.linalg.norm(d), 1e-9) * min(1.0, np.linalg.norm(d) / STEP)
+        obs, r, _, _, info = env.step(act(*v, grab))
+        if info["support"][i] >= 0 and info["held"] == -1:
+            return obs, info
+    raise AssertionError("box was never placed")
+
+
+def test_grab_picks_the_box_under_the_cursor_and_it_moves_with_the_cursor():
+    env, obs, _ = make([[0.0, 0.0], [2.0, 2.0]], agent=[0.1, -0.1])
+    obs, _, _, _, info = env.step(act(grab=1.0))
+    assert info["held"] == 0 and obs["objects"][0, 5] == 1.0 and obs["agent"][2] == 1.0
+    offset = obs["objects"][0, :2] - obs["agent"][:2]
+    for _ in range(5):
+        obs, *_ = env.step(act(0.5, 0.3, 1.0))
+    np.testing.assert_allclose(obs["objects"][0, :2] - obs["agent"][:2], offset, atol=1e-6)
+    np.testing.assert_allclose(obs["agent"][:2], [0.1 + 5 * 0.5 * STEP, -0.1 + 5 * 0.3 * STEP], atol=1e-5)
+
+
+def test_grab_over_empty_floor_holds_nothing():
+    env, obs, _ = make([[0.0, 0.0], [2.0, 2.0]], agent=[-2.0, 2.0])
+    _, _, _, _, info = env.step(act(grab=1.0))
+    assert info["held"] == -1
+
+
+def test_cursor_passes_through_boxes_without_moving_them():
+    env, obs, _ = make([[0.0, 0.0], [2.0, 2.0]], agent=[-1.5, 0.0])
+    before = obs["objects"].copy()
+    for _ in range(15):
+        obs, *_ = env.step(act(1.0, 0.0, -1.0))
+    assert obs["agent"][0] == pytest.approx(-1.5 + 15 * STEP, abs=1e-4)
+    np.testing.assert_array_equal(obs["objects"], before)
+
+
+def test_cursor_is_stopped_by_the_walls():
+    env, obs, _ = make([[0.0, 0.0], [2.0, 2.0]], agent=[2.5, 0.0])
+    for _ in range(20):
+        obs, *_ = env.step(act(1.0, 0.0))
+    assert sb.ARENA_HALF - 2 * sb.AGENT_RADIUS < obs["agent"][0] <= sb.ARENA_HALF
+
+
+def test_held_box_moved_against_another_lands_on_top_in_that_transition():
+    env, obs, _ = make([[0.0, 0.0], [1.2, 0.0]], agent=[0.0, 0.0])
+    env.step(act(grab=1.0))
+    steps = 0
+    while True:
+        prev = obs
+        obs, r, _, _, info = env.step(act(1.0, 0.0, 1.0))
+        steps += 1
+        if info["support"][0] >= 0:
+            break
+    # the step before, the footprints were still apart; in this step box 0 went on top of box 1
+    assert abs(prev["objects"][0, 0] - prev["objects"][1, 0]) >= 2 * H
+    assert info["support"].tolist() == [1, -1] and info["held"] == -1
+    np.testing.assert_array_equal(obs["objects"][:, 2], [1, 0])
+    np.testing.assert_allclose(obs["objects"][0, :2], obs["objects"][1, :2])
+    assert r == 1.0 and info["is_success"]
+    assert steps == int(np.ceil((1.2 - 2 * H) / STEP + 1e-9))
+
+
+def test_reward_only_for_a_on_b_not_b_on_a():
+    env, obs, _ = make([[0.0, 0.0], [1.2, 0.0]], agent=[0.0, 0.0], goal=(1, 0))
+    _, info = carry(env, 0, 1)
+    obs, r, _, _, info = env.step(act())
+    assert info["support"][0] == 1 and r == 0.0 and not info["is_success"]
+
+
+def test_held_box_lands_on_top_of_the_whole_stack():
+    env, obs, _ = make([[0.0, 0.0], [1.5, 0.0], [-1.5, 0.0]], agent=[0.0, 0.0])
+    carry(env, 0, 1)  # 0 on 1
+    env.step(act())
+    obs, info = carry(env, 2, 1)  # 2 against the stack's bottom box lands on top of 0
+    assert info["support"].tolist() == [1, -1, 0]
+    np.testing.assert_array_equal(obs["objects"][:, 2], [1, 0, 2])
+
+
+def test_grab_takes_the_topmost_box_and_sliding_off_drops_it_a_level():
+    env, obs, _ = make([[0.0, 0.0], [1.5, 0.0]], agent=[0.0, 0.0])
+    obs, _ = carry(env, 0, 1)
+    fly_to(env, obs["objects"][1, :2])
+    obs, _, _, _, info = env.step(act(grab=1.0))  # cursor over the stack: grabs the top box
+    assert info["held"] == 0
+    assert info["support"][0] == 1  # still resting on box 1 until moved off it
+    for _ in range(30):
+        obs, r, _, _, info = env.step(act(0.0, 1.0, 1.0))
+        if info["support"][0] < 0:
+            break
+    assert info["support"][0] == -1 and obs["objects"][0, 2] == 0  # slid off: level 0, carried
+    assert abs(obs["objects"][0, 1] - obs["objects"][1, 1]) >= 2 * H
+    obs, _, _, _, info = env.step(act())  # released on the floor
+    assert info["held"] == -1 and info["support"][0] == -1
+    assert env._boxes[0].active
+
+
+def test_released_over_its_support_settles_back_on_it():
+    env, obs, _ = make([[0.0, 0.0], [1.5, 0.0]], agent=[0.0, 0.0])
+    obs, _ = carry(env, 0, 1)
+    fly_to(env, obs["objects"][1, :2])
+    env.step(act(grab=1.0))
+    env.step(act(0.0, 0.5, 1.0))  # slide a little, still over box 1
+    obs, _, _, _, info = env.step(act())
+    assert info["support"][0] == 1 and info["held"] == -1
+    np.testing.assert_allclose(obs["objects"][0, :2], obs["objects"][1, :2])
+
+
+def test_released_box_slides_and_pushes_a_stack_that_moves_with_its_bottom():
+    env, obs, _ = make([[0.0, 0.0], [1.5, 0.0], [-1.2, 0.0]], agent=[0.0, 0.0])
+    carry(env, 0, 1)  # stack: 0 on 1 at x = 1.5
+    env.step(act())
+    # carry box 2 (at x = -1.2) to just left of the stack's bottom box and throw it to the right
+    fly_to(env, [-1.2, 0.0])
+    env.step(act(grab=1.0))
+    obs, *_ = env.step(act(0.0, 0.0, 1.0))
+    x_bottom_before = obs["objects"][1, 0]
+    while obs["objects"][2, 0] < 1.5 - 2 * H - 0.25:
+        obs, *_ = env.step(act(1.0, 0.0, 1.0))
+    obs, _, _, _, info = env.step(act(1.0, 0.0, -1.0))  # let go at full speed
+    assert info["held"] == -1 and info["support"][2] == -1 and obs["objects"][2, 3] > 1.0
+    for _ in range(20):
+        obs, _, _, _, info = env.step(act())
+    assert obs["objects"][1, 0] > x_bottom_before + 0.05  # the bottom box was pushed
+    np.testing.assert_allclose(obs["objects"][0, :2], obs["objects"][1, :2])  # and the top rode along
+    assert info["support"].tolist()[:2] == [1, -1]
+    assert obs["objects"][2, 0] < obs["objects"][1, 0] - 2 * H + 0.05  # boxes push, never pass
+
+
+def test_goal_and_layout_options_are_used():
+    env, obs, info = make([[0.0, 0.0], [1.0, 1.0], [-1.0, -1.0]], agent=[0.5, 0.5], goal=(2, 0))
+    np.testing.assert_array_equal(obs["goal"], [2, 0])
+    np.testing.assert_allclose(obs["objects"][:, :2], [[0, 0], [1, 1], [-1, -1]])
+    np.testing.assert_allclose(obs["agent"], [0.5, 0.5, 0.0])
+    assert info["support"].tolist() == [-1, -1, -1] and info["held"] == -1 and not info["is_success"]
+
+
+def check_invariants(env, obs, info):
+    n = env.num_objects
+    objects, support = obs["objects"], info["support"]
+    assert np.all(np.isfinite(objects)) and env.observation_space.contains(obs)
+    # support is a forest of chains: no cycles, at most one box on any box, levels = chain length
+    for i in range(n):
+        seen, s, level = set(), support[i], 0
+        while s >= 0:
+            assert s not in seen and s != i
+            seen.add(s)
+            s, level = support[s], level + 1
+        assert objects[i, 2] == level
+    on = support[support >= 0]
+    assert len(on) == len(set(on.tolist()))
+    held = info["held"]
+    assert held == -1 or (objects[held, 5] == 1 and not np.any(support == held))
+    assert objects[:, 5].sum() == (held >= 0)
+    # a resting box sits exactly on its support; a held one still overlaps it
+    for i in np.flatnonzero(support >= 0):
+        d = np.abs(objects[i, :2] - objects[support[i], :2])
+        if i == held:
+            assert np.all(d < 2 * env.half)
+        else:
+            np.testing.assert_allclose(d, 0.0, atol=1e-6)
+    # floor boxes do not overlap each other beyond Box2D's skin and slop
+    floor = [i for i in range(n) if support[i] < 0 and i != held]
+    for a in floor:
+        for b in floor:
+            if a < b:
+                assert np.abs(objects[a, :2] - objects[b, :2]).max() > 2 * env.half - 0.02
+    assert np.all(np.abs(objects[:, :2]) <= sb.ARENA_HALF - env.half + 0.02)
+    assert info["is_success"] == (support[obs["goal"][0]] == obs["goal"][1])
+
+
+@pytest.mark.parametrize("num_objects, object_size", [(3, 1.0), (8, 1.0), (6, 1.5), (4, 0.5)])
+def test_invariants_hold_under_long_random_play(num_objects, object_size):
+    env = gym.make("coil/StackingBox-v0", num_objects=num_objects, object_size=object_size)
+    rng = np.random.default_rng(num_objects)
+    obs, info = env.reset(seed=num_objects)
+    stacked = 0
+    for t in range(3000):
+        # mostly the pilot towards a goal, sometimes random, so stacks grow, topple and slide
+        a = stacking_pilot(obs) if rng.random() < 0.6 else rng.uniform(-1, 1, 3)
+        obs, r, term, trunc, info = env.step(a)
+        check_invariants(env.unwrapped, obs, info)
+        stacked += int((info["support"] >= 0).sum())
+        if trunc:
+            obs, info = env.reset()
+    assert stacked > 100  # the run really exercised stacking
+
+
+@pytest.mark.parametrize("num_objects", [2, 4, 8])
+def test_pilot_stacks_a_on_b_from_random_layouts(num_objects):
+    env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
+    successes = 0
+    for seed in range(40):
+        obs, _ = env.reset(seed=1000 + seed)
+        for _ in range(100):
+            obs, r, term, trunc, info = env.step(stacking_pilot(obs))
+        successes += info["is_success"]
+    assert successes >= 38
+
+
+@pytest.mark.parametrize("object_size", [0.25, 1.0, 1.5])
+def test_object_size_scales_the_boxes(object_size):
+    env = gym.make("coil/StackingBox-v0", object_size=object_size).unwrapped
+    env.reset(seed=0)
+    assert env.half == pytest.approx(sb.BOX_HALF * object_size)
+    vertices = env._boxes[0].fixtures[0].shape.vertices
+    assert np.ptp(np.array(vertices)[:, 0]) == pytest.approx(2 * env.half, rel=1e-5)
+
+
+@pytest.mark.parametrize("object_size", [0.0, 0.2, 3.0, float("nan")])
+def test_bad_object_size(object_size):
+    with pytest.raises(ValueError, match="object_size"):
+        gym.make("coil/StackingBox-v0", object_size=object_size)
