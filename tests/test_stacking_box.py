@@ -174,6 +174,26 @@ def test_released_box_slides_and_pushes_a_stack_that_moves_with_its_bottom():
     assert obs["objects"][2, 0] < obs["objects"][1, 0] - 2 * H + 0.05  # boxes push, never pass
 
 
+def test_replay_from_a_snapshot_taken_mid_push():
+    """Restoring while boxes are in contact and moving (the hardest case for Box2D replay)."""
+    layout = [[-0.5, 0.0], [0.215, 0.0], [-2.0, 0.0]]  # boxes 0 and 1 nearly touching
+    for wait in range(1, 10):
+        env, _, _ = make(layout, agent=[-2.0, 0.0])
+        env.step(act(grab=1.0))
+        for _ in range(4):
+            env.step(act(1.0, 0.0, 1.0))
+        env.step(act(1.0, 0.0, -1.0))  # box 2 thrown into box 0, which pushes box 1
+        for _ in range(wait):
+            env.step(act())
+        state = env.get_state()
+        future = [env.step(act(0.3, 0.2, -1.0))[0] for _ in range(15)]
+        copy, _, _ = make([[1.0, 1.0], [-1.0, -1.0], [2.0, 2.0]], agent=[0.0, 0.0])
+        copy.set_state(state)
+        for expected in future:
+            np.testing.assert_allclose(copy.step(act(0.3, 0.2, -1.0))[0]["objects"], expected["objects"], atol=1e-5)
+    assert expected["objects"][1, 0] > 0.215 + 0.05  # box 1 was really pushed
+
+
 def test_goal_and_layout_options_are_used():
     env, obs, info = make([[0.0, 0.0], [1.0, 1.0], [-1.0, -1.0]], agent=[0.5, 0.5], goal=(2, 0))
     np.testing.assert_array_equal(obs["goal"], [2, 0])

@@ -47,7 +47,7 @@ def make_world(arena_half: float, wall_thickness: float = 0.5) -> b2.world:
 def after_teleport(world: b2.world) -> None:
     """Let the broad phase see bodies that were moved by hand before the next ``Step``.
 
-    Box2D only finds new contact pairs at the end of a step, so without this a restored state would
-    miss the contacts the original world had already found, and the two would drift apart.
+    Box2D's step looks for new contact pairs after it has moved the bodies; asking for them now
+    gives a restored world the contact set that the original had found at the end of its last step.
     """
     world.contactManager.FindNewContacts()

@@ -39,3 +39,7 @@ def stacking_pilot(obs: dict[str, np.ndarray]) -> np.ndarray:
         over_a = bool(np.max(np.abs(to_a)) < 0.5 * max_step)
         return np.array([*_velocity_towards(to_a, max_step), 1.0 if over_a else -1.0])
     return np.array([*_velocity_towards(xy[b] - xy[a], max_step), 1.0])
+
+
+PILOTS = {"coil/StackingBox-v0": stacking_pilot}
+"""The scripted pilot of each registered environment."""

@@ -187,7 +187,10 @@ class StackingBoxEnv(gym.Env):
         self._xy = self._objects[:, 0:2]  # views into _objects
         self._vel = self._objects[:, 3:5]
         self._support = np.full(n, -1, dtype=np.int64)
-        self._bottom_up = list(range(n))  # boxes sorted by level, kept by _restack()
+        # Derived by _restack() whenever a support or the held box changes, for the hot loop:
+        self._rows = [self._objects[i] for i in range(n)]  # row views
+        self._floor: list[tuple[np.ndarray, object]] = []  # (row, body) of each simulated box
+        self._stacked: list[tuple[int, int]] = []  # (box, support), bottom-up
         self._held = -1
         self._held_offset = (0.0, 0.0)
         self._touching: frozenset[int] = frozenset()  # boxes the held box overlapped after the last step
@@ -238,7 +241,9 @@ class StackingBoxEnv(gym.Env):
         self._objects[:, 5] = 0.0
         if self._held >= 0:
             self._objects[self._held, 5] = 1.0
-        self._bottom_up = sorted(range(self.num_objects), key=z.__getitem__)
+        support = self._support.tolist()
+        self._floor = [(self._rows[i], self._boxes[i]) for i in range(self.num_objects) if self._on_floor(i)]
+        self._stacked = [(i, support[i]) for i in sorted(range(self.num_objects), key=z.__getitem__) if support[i] >= 0]
 
     def _top_of_stack(self, i: int) -> int:
         """The box at the top of the stack that box i belongs to (the held box excluded)."""
@@ -324,10 +329,7 @@ class StackingBoxEnv(gym.Env):
             self._xy[i, 0] = min(lim, max(-lim, self._agent_xy[0] + self._held_offset[0]))
             self._xy[i, 1] = min(lim, max(-lim, self._agent_xy[1] + self._held_offset[1]))
             self._vel[i] = self._agent_vel
-        for i in self._bottom_up:
-            s = self._support[i]
-            if s < 0:
-                continue
+        for i, s in self._stacked:
             if i == self._held:
                 if self._overlap_area(i, s) <= 0.0:
                     self._support[i] = -1  # slid off: carried at level 0 from now on
@@ -346,11 +348,9 @@ class StackingBoxEnv(gym.Env):
 
     def _read_floor_boxes(self) -> None:
         """Copy the simulated boxes' positions and velocities out of Box2D."""
-        for i, body in enumerate(self._boxes):
-            if self._support[i] < 0 and i != self._held:
-                p, v = body.position, body.linearVelocity
-                row = self._objects[i]
-                row[0], row[1], row[3], row[4] = p.x, p.y, v.x, v.y
+        for row, body in self._floor:
+            p, v = body.position, body.linearVelocity
+            row[0], row[1], row[3], row[4] = p.x, p.y, v.x, v.y
 
     def _is_success(self) -> bool:
         return bool(self._support[self._goal_a] == self._goal_b)
@@ -494,14 +494,16 @@ class StackingBoxEnv(gym.Env):
         canvas.clear()
         z = self.levels()
         a, b = self._goal
-        lift = 0.06 * self.half  # each level is drawn a little up and to the left
+        lift = np.array([-0.3, 0.3]) * self.half  # each level is drawn up and to the left
         h = self.half
+        square = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
         for i in sorted(range(self.num_objects), key=lambda k: (k == self._held, z[k])):
             base = rendering.GOAL_A if i == a else rendering.GOAL_B if i == b else rendering.OTHER
-            level = int(z[i]) + (1 if i == self._held else 0)
-            cx, cy = self._xy[i] + np.array([-lift, lift]) * level
-            corners = np.array([[cx - h, cy - h], [cx + h, cy - h], [cx + h, cy + h], [cx - h, cy + h]])
-            canvas.polygon(corners, rendering.shade(base, level), outline=(30, 30, 30), width=2)
+            level = int(z[i]) + (1 if i == self._held else 0)  # a held box is drawn lifted
+            centre = self._xy[i] + lift * level
+            if level > 0:  # its shadow on what lies below
+                canvas.polygon(square + centre - 0.5 * lift, (90, 90, 90))
+            canvas.polygon(square + centre, rendering.shade(base, level), outline=(30, 30, 30), width=2)
         ax, ay = self._agent_xy
         canvas.circle(ax, ay, AGENT_RADIUS * 1.5, rendering.AGENT, width=0 if self._held >= 0 else 3)
         return canvas.show(self.metadata["render_fps"])

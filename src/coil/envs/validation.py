@@ -19,9 +19,10 @@ def check_action(action, columns: tuple[str, ...]) -> list[float]:
     if arr.shape != (len(columns),):
         raise ValueError(f"action must have shape ({len(columns)},) ({', '.join(columns)}), got shape {arr.shape}")
     values = arr.tolist()
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ValueError(f"action must be finite, got {values}")
-    return [min(1.0, max(-1.0, v)) for v in values[:-1]] + values[-1:]
+    values[:-1] = [min(1.0, max(-1.0, v)) for v in values[:-1]]
+    return values
 
 
 def check_reset_options(options, n: int, layout_columns: tuple[str, ...]):
