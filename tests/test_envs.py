@@ -38,8 +38,7 @@ def assert_obs_equal(o1, o2, atol=0.0):
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_gymnasium_check_env(env_id):
-    env = gym.make(env_id).unwrapped
-    check_env(env, skip_render_check=True)
+    check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
