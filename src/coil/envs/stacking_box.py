@@ -9,12 +9,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from coil.envs import physics, validation
-from coil.envs.physics import b2
+from coil.envs import physics, rendering, validation
+from coil.envs.base import ObjectEnv
 
 ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
 BOX_HALF = 0.35  # half side of a box at object_size 1.0
@@ -36,7 +35,7 @@ ACTION_COLUMNS = ("vx", "vy", "grab")
 LAYOUT_COLUMNS = ("x", "y")
 
 
-class StackingBoxEnv(gym.Env):
+class StackingBoxEnv(ObjectEnv):
     """
     ## Description
     A top-down square arena ``[-3, 3]^2`` (world units) holds ``num_objects`` equal square boxes
@@ -114,20 +113,17 @@ class StackingBoxEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
+    arena_half = ARENA_HALF
 
     def __init__(self, num_objects: int = 4, object_size: float = 1.0, render_mode: str | None = None):
-        if not isinstance(num_objects, (int, np.integer)) or not 2 <= num_objects <= 8:
-            raise ValueError(f"num_objects must be an integer from 2 to 8, got {num_objects!r}")
+        self._check_common(num_objects, render_mode)
         if not MIN_OBJECT_SIZE <= float(object_size) <= MAX_OBJECT_SIZE:
             raise ValueError(
                 f"object_size must be in [{MIN_OBJECT_SIZE}, {MAX_OBJECT_SIZE}], got {object_size!r}"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
-        self.num_objects = n = int(num_objects)
+        n = self.num_objects
         self.object_size = float(object_size)
         self.half = BOX_HALF * self.object_size
-        self.render_mode = render_mode
 
         # Nothing moves faster than the cursor's diagonal speed: collisions are inelastic.
         vmax = 2.0 * MAX_SPEED
@@ -146,8 +142,8 @@ class StackingBoxEnv(gym.Env):
         )
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
 
-        self._world = None
-        self._canvas = None
+    def _init_kwargs(self):
+        return {"num_objects": self.num_objects, "object_size": self.object_size, "render_mode": self.render_mode}
 
     # ----- world -----------------------------------------------------------------------------
 
@@ -196,10 +192,6 @@ class StackingBoxEnv(gym.Env):
         self._touching: frozenset[int] = frozenset()  # boxes the held box overlapped after the last step
         self._agent_xy = (0.0, 0.0)
         self._agent_vel = (0.0, 0.0)
-
-    def _set_goal(self, goal) -> None:
-        self._goal = np.array(goal, dtype=np.int64)
-        self._goal_a, self._goal_b = int(goal[0]), int(goal[1])
 
     def _on_floor(self, i: int) -> bool:
         return self._support[i] < 0 and i != self._held
@@ -368,10 +360,8 @@ class StackingBoxEnv(gym.Env):
         super().reset(seed=seed)
         goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS)
         rng = self.np_random
-        n = self.num_objects
         if goal is None:
-            a, b = rng.choice(n, size=2, replace=False)
-            goal = (int(a), int(b))
+            goal = self._draw_goal(rng)
         objects = layout.get("objects") if layout else None
         agent = layout.get("agent") if layout else None
         if objects is None:
@@ -443,12 +433,7 @@ class StackingBoxEnv(gym.Env):
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments)."""
-        if state.get("num_objects") != self.num_objects or state.get("object_size") != self.object_size:
-            raise ValueError(
-                "state was taken from an env with num_objects="
-                f"{state.get('num_objects')}, object_size={state.get('object_size')}; this env has "
-                f"num_objects={self.num_objects}, object_size={self.object_size}"
-            )
+        self._check_same_configuration(state)
         if self._world is None:
             self._build_world()
         self._set_goal(state["goal"])
@@ -462,36 +447,9 @@ class StackingBoxEnv(gym.Env):
         self._agent_vel = tuple(state["agent_vel"])
         self._sync_bodies()
 
-    def __getstate__(self):
-        return {
-            "kwargs": {"num_objects": self.num_objects, "object_size": self.object_size, "render_mode": self.render_mode},
-            "sim": self.get_state() if self._world is not None else None,
-            "np_random": self._np_random.bit_generator.state if self._np_random is not None else None,
-        }
-
-    def __setstate__(self, saved):
-        self.__init__(**saved["kwargs"])
-        if saved["np_random"] is not None:
-            rng = np.random.Generator(getattr(np.random, saved["np_random"]["bit_generator"])())
-            rng.bit_generator.state = saved["np_random"]
-            self._np_random = rng
-        if saved["sim"] is not None:
-            self.set_state(saved["sim"])
-
     # ----- rendering -------------------------------------------------------------------------
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn('render() was called without a render_mode; make the env with render_mode="rgb_array"')
-            return None
-        if self._world is None:
-            raise RuntimeError("call reset() before render()")
-        from coil.envs import rendering
-
-        if self._canvas is None:
-            self._canvas = rendering.Canvas(ARENA_HALF, 480, self.render_mode)
-        canvas = self._canvas
-        canvas.clear()
+    def _draw(self, canvas: rendering.Canvas) -> None:
         z = self.levels()
         a, b = self._goal
         lift = np.array([-0.3, 0.3]) * self.half  # each level is drawn up and to the left
@@ -506,9 +464,3 @@ class StackingBoxEnv(gym.Env):
             canvas.polygon(square + centre, rendering.shade(base, level), outline=(30, 30, 30), width=2)
         ax, ay = self._agent_xy
         canvas.circle(ax, ay, AGENT_RADIUS * 1.5, rendering.AGENT, width=0 if self._held >= 0 else 3)
-        return canvas.show(self.metadata["render_fps"])
-
-    def close(self):
-        if self._canvas is not None:
-            self._canvas.close()
-            self._canvas = None
