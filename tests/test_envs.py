@@ -192,10 +192,11 @@ def test_invalid_reset_options_raise_value_error(env_id, options, match):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_overlapping_or_outside_layouts_are_rejected(env_id):
     env = gym.make(env_id, num_objects=2).unwrapped
+    extra = [0.0] * (len(env.layout_columns) - 2)  # e.g. the angle
     with pytest.raises(ValueError, match="overlap"):
-        env.reset(options={"layout": {"objects": np.array([[0.0, 0.0], [0.1, 0.1]])}})
+        env.reset(options={"layout": {"objects": np.array([[0.0, 0.0, *extra], [0.1, 0.1, *extra]])}})
     with pytest.raises(ValueError, match="inside the arena"):
-        env.reset(options={"layout": {"objects": np.array([[0.0, 0.0], [100.0, 0.0]])}})
+        env.reset(options={"layout": {"objects": np.array([[0.0, 0.0, *extra], [100.0, 0.0, *extra]])}})
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -206,10 +207,9 @@ def test_observation_positions_are_valid_layouts(env_id):
     for a in rollout_actions(env, 20, seed=2):
         a[-1] = -1.0  # nothing held, nothing stacked
         obs, *_ = env.step(a)
-    layout = {"objects": obs["objects"][:, :2].astype(np.float64), "agent": obs["agent"][:2].astype(np.float64)}
-    obs2, _ = env.reset(options={"goal": tuple(obs["goal"]), "layout": layout})
-    np.testing.assert_allclose(obs2["objects"][:, :2], obs["objects"][:, :2])
-    np.testing.assert_allclose(obs2["agent"][:2], obs["agent"][:2])
+    obs2, _ = env.reset(options={"goal": tuple(obs["goal"]), "layout": env.layout_from_obs(obs)})
+    np.testing.assert_allclose(obs2["objects"][:, :4], obs["objects"][:, :4], atol=1e-6)
+    np.testing.assert_allclose(obs2["agent"][:2], obs["agent"][:2], atol=1e-6)
     np.testing.assert_array_equal(obs2["goal"], obs["goal"])
 
 

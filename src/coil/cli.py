@@ -15,14 +15,14 @@ import gymnasium as gym
 import numpy as np
 
 import coil
-from coil.envs.pilots import PILOTS
+from coil.envs.pilots import PILOTS, pilot_for
 
 
 def demo(args: argparse.Namespace) -> dict:
     """Run the scripted pilot for ``args.episodes`` episodes; optionally save a film strip."""
     render_mode = "rgb_array" if args.frames else None
     env = gym.make(args.env, num_objects=args.num_objects, render_mode=render_mode)
-    pilot = PILOTS[args.env]
+    pilot = pilot_for(env)
     successes, first_success = 0, []
     for episode in range(args.episodes):
         obs, info = env.reset(seed=args.seed + episode)

@@ -19,6 +19,7 @@ class ObjectEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
     arena_half: float
+    layout_columns: tuple[str, ...]  # the columns of reset(options={"layout": {"objects": ...}})
 
     def _check_common(self, num_objects, render_mode) -> None:
         if not isinstance(num_objects, (int, np.integer)) or not 2 <= num_objects <= 8:
@@ -41,6 +42,11 @@ class ObjectEnv(gym.Env):
         raise NotImplementedError
 
     def _draw(self, canvas: rendering.Canvas) -> None:
+        raise NotImplementedError
+
+    def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The ``reset(options={"layout": ...})`` that puts the objects and agent where ``obs``
+        shows them: observations and layouts share one unit, the world unit."""
         raise NotImplementedError
 
     # ----- the goal ------------------------------------------------------------------------

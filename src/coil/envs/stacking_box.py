@@ -114,6 +114,7 @@ class StackingBoxEnv(ObjectEnv):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
     arena_half = ARENA_HALF
+    layout_columns = LAYOUT_COLUMNS
 
     def __init__(self, num_objects: int = 4, object_size: float = 1.0, render_mode: str | None = None):
         self._check_common(num_objects, render_mode)
@@ -409,6 +410,11 @@ class StackingBoxEnv(ObjectEnv):
                         f"layout 'objects': boxes {j} and {i} overlap (their centres are closer than "
                         f"the box side {side:.3f} in both x and y)"
                     )
+
+    def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The ``reset`` layout that puts the boxes and the cursor where ``obs`` shows them
+        (levels are not part of a layout: every box goes on the floor)."""
+        return {"objects": obs["objects"][:, :2].astype(np.float64), "agent": obs["agent"][:2].astype(np.float64)}
 
     # ----- snapshots -------------------------------------------------------------------------
 

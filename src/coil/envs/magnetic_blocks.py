@@ -1,0 +1,540 @@
+"""Magnetic Blocks: the hard environment of COIL (AAAI-24), section "Experiments / Environments",
+with the state labels of section "Analysis of COIL-SF Reward".
+
+An embodied cursor pushes, turns and grabs square blocks on a damped, gravity-free floor; two blocks
+whose facing edges meet parallel snap together and stay welded (the attachment decisions are the C++
+kernel ``coil._magnet``). The interaction the goal (A, B) asks for is "A and B are connected".
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from coil.envs import magnet, physics, rendering, validation
+from coil.envs.base import ObjectEnv
+from coil.envs.physics import b2
+
+ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
+BLOCK_HALF = 0.3  # half side of a block at object_scale 1.0
+MIN_OBJECT_SCALE = 0.25
+MAX_OBJECT_SCALE = 1.5
+BLOCK_DENSITY = 1.0
+BLOCK_DAMPING = 4.0  # floor friction on blocks: linear and angular damping, 1/s
+AGENT_RADIUS = 0.15
+AGENT_DENSITY = 5.0  # the agent weighs about as much as a block
+AGENT_LINEAR_DAMPING = 4.0
+AGENT_ANGULAR_DAMPING = 15.0  # Box2D damps by (1 - dt * damping) per step: keep it well below FPS * SUBSTEPS
+MAX_FORCE = 2.5  # at |action| = 1, newtons (world units, kg, s)
+MAX_TORQUE = 1.0
+GRAB_REACH = 0.08  # a block this close to the agent's rim can be grabbed
+FPS = 10
+DT = 1.0 / FPS
+SUBSTEPS = 2  # Box2D steps per environment step, for stiff weld joints
+FRICTION = 0.3
+# Default magnet tolerances; the gap scales with the block size on top of Box2D's polygon skin,
+# which keeps blocks pushed together about 0.015-0.02 apart at every size.
+ANGLE_TOLERANCE = math.radians(10.0)
+GAP_TOLERANCE = 0.025 + 0.1 * BLOCK_HALF  # at object_scale 1; the second term scales
+MIN_EDGE_OVERLAP = 0.5
+LAYOUT_MARGIN = 0.05
+
+OBJECT_COLUMNS = ("x", "y", "cos", "sin", "vx", "vy", "omega", "held", "connections")
+AGENT_COLUMNS = ("x", "y", "cos", "sin", "vx", "vy", "omega", "holding")
+ACTION_COLUMNS = ("force_x", "force_y", "torque", "grab")
+LAYOUT_COLUMNS = ("x", "y", "angle")
+LABELS = ("No-Event", "Grab-A", "Grab-B", "Connect-AB", "Connect-AB-Only", "Connect-AX", "Connect-BX")
+
+# Box2D moves a body at most this far / turns it at most this much per Box2D step.
+MAX_SPEED = float(b2.maxTranslation) * FPS * SUBSTEPS
+MAX_ANGULAR_SPEED = float(b2.maxRotation) * FPS * SUBSTEPS
+
+
+class MagneticBlocksEnv(ObjectEnv):
+    """
+    ## Description
+    A top-down, gravity-free, damped square arena ``[-3, 3]^2`` (world units) holds
+    ``num_objects`` square blocks at random positions and angles, and an embodied round agent with
+    its own orientation. The agent collides with the blocks and the walls: it can push blocks, and
+    it can grab the block it touches (or one within ``GRAB_REACH`` of its rim), which welds the
+    block to it, so that moving and turning the agent moves and turns the block. Releasing the
+    grab removes that weld.
+
+    Blocks are magnetic. After every step the kernel ``coil._magnet`` looks at every pair of
+    blocks: two blocks whose facing edges are parallel within ``angle_tolerance``, at most
+    ``gap_tolerance`` apart and sharing at least ``min_edge_overlap`` of the shorter edge are
+    connected: one side is snapped flush against the other (the side not holding the agent; else
+    the smaller compound) and a weld joint is created. Connections last for the episode, so
+    connected blocks move as one compound. Blocks whose edges are not parallel just push each other.
+
+    ## Action Space
+    ``Box(-1, 1, (4,), float32)``: force on the agent in world x and y (times ``MAX_FORCE``),
+    torque (times ``MAX_TORQUE``), and grab (a block is held while this is > 0). Forces are applied
+    to the agent's body; nothing is teleported except by the magnet's snap. Values outside
+    [-1, 1] are clipped. An action of the wrong shape, or with NaN or inf, raises ``ValueError``.
+
+    ## Observation Space
+    ``Dict`` with
+
+    - ``"objects"``: float32 ``(N, 9)``, one row per block: ``x``, ``y`` (world units, the centre),
+      ``cos``, ``sin`` (of the block's angle), ``vx``, ``vy`` (world units per second), ``omega``
+      (radians per second), ``held`` (1.0 for the block the agent holds) and ``connections`` (how
+      many blocks it is directly connected to).
+    - ``"agent"``: float32 ``(8,)``: ``x``, ``y``, ``cos``, ``sin``, ``vx``, ``vy``, ``omega`` and
+      ``holding`` (1.0 while a block is held).
+    - ``"goal"``: ``MultiDiscrete([N, N])``, the pair ``(A, B)``, ``A != B``.
+
+    ## Rewards
+    1.0 on every step at which A and B are directly connected (Sparse-GT), else 0.0.
+
+    ## Starting State
+    Blocks at uniformly random positions (no two within ``sqrt(2)`` block sides of each other, so
+    none touch) and uniformly random angles; the agent at a random free position and angle; the goal
+    drawn uniformly among ordered pairs of distinct blocks. ``reset(options={"goal": (A, B),
+    "layout": {"objects": (N, 3) x, y, angle, "agent": (2,) x, y or (3,) x, y, angle}})`` fixes
+    either or both; a layout whose blocks or agent overlap is rejected.
+
+    ## Episode End
+    No termination. Truncation after ``max_episode_steps`` (150 when made with ``gym.make``).
+
+    ## Info
+    ``"is_success"`` (A and B directly connected), ``"connected"`` (bool ``(N, N)``, symmetric:
+    direct connections), ``"held"`` (index of the held block, or -1), and ``"labels"``: the paper's
+    state labels relative to the goal (A, B), as booleans (several can hold at once):
+
+    | label | holds when |
+    |---|---|
+    | ``Grab-A`` | the agent is grabbing A |
+    | ``Grab-B`` | the agent is grabbing B |
+    | ``Connect-AB`` | A and B are connected (directly) |
+    | ``Connect-AB-Only`` | A and B are connected and no other pair of blocks is |
+    | ``Connect-AX`` | A is connected to a block other than B |
+    | ``Connect-BX`` | B is connected to a block other than A |
+    | ``No-Event`` | none of the six above |
+
+    ## Arguments
+    ``num_objects`` (2 to 8, default 4); ``object_scale`` (block size relative to the default
+    side of 0.6 world units, in [0.25, 1.5]; the paper uses 1.0, 0.66 and 0.33);
+    ``angle_tolerance`` (radians, default 10 degrees); ``gap_tolerance`` (world units, default
+    ``0.025 + 0.1 * half side``, so 0.055 at scale 1.0 and 0.035 at scale 0.33);
+    ``min_edge_overlap`` (fraction of the shorter edge, default 0.5); ``render_mode``
+    (``"rgb_array"`` or ``"human"``).
+
+    ## Replay
+    ``env.unwrapped.get_state()`` returns a snapshot (bodies, welds, the grab, connections) and
+    ``set_state(state)`` restores it on this env or on another one made with the same arguments:
+    stepping from the restored state repeats the original's observations.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
+    arena_half = ARENA_HALF
+    layout_columns = LAYOUT_COLUMNS
+
+    def __init__(
+        self,
+        num_objects: int = 4,
+        object_scale: float = 1.0,
+        angle_tolerance: float = ANGLE_TOLERANCE,
+        gap_tolerance: float | None = None,
+        min_edge_overlap: float = MIN_EDGE_OVERLAP,
+        render_mode: str | None = None,
+    ):
+        self._check_common(num_objects, render_mode)
+        if not MIN_OBJECT_SCALE <= float(object_scale) <= MAX_OBJECT_SCALE:
+            raise ValueError(f"object_scale must be in [{MIN_OBJECT_SCALE}, {MAX_OBJECT_SCALE}], got {object_scale!r}")
+        self.object_scale = float(object_scale)
+        self.half = BLOCK_HALF * self.object_scale
+        if gap_tolerance is None:
+            gap_tolerance = 0.025 + 0.1 * self.half
+        if not 0.0 <= float(angle_tolerance) <= math.pi / 4:
+            raise ValueError(f"angle_tolerance must be in [0, pi/4] radians, got {angle_tolerance!r}")
+        if not 0.0 <= float(gap_tolerance) <= self.half:
+            raise ValueError(f"gap_tolerance must be in [0, half side = {self.half}] world units, got {gap_tolerance!r}")
+        if not 0.0 <= float(min_edge_overlap) <= 1.0:
+            raise ValueError(f"min_edge_overlap must be in [0, 1], got {min_edge_overlap!r}")
+        self.angle_tolerance = float(angle_tolerance)
+        self.gap_tolerance = float(gap_tolerance)
+        self.min_edge_overlap = float(min_edge_overlap)
+
+        n = self.num_objects
+        lim = np.float32(ARENA_HALF)
+        v, w = MAX_SPEED, MAX_ANGULAR_SPEED
+        obj_low = np.array([-lim, -lim, -1, -1, -v, -v, -w, 0, 0], dtype=np.float32)
+        obj_high = np.array([lim, lim, 1, 1, v, v, w, 1, n - 1], dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "objects": spaces.Box(np.tile(obj_low, (n, 1)), np.tile(obj_high, (n, 1)), dtype=np.float32),
+                "agent": spaces.Box(
+                    np.array([-lim, -lim, -1, -1, -v, -v, -w, 0], dtype=np.float32),
+                    np.array([lim, lim, 1, 1, v, v, w, 1], dtype=np.float32),
+                    dtype=np.float32,
+                ),
+                "goal": spaces.MultiDiscrete([n, n]),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+
+    def _init_kwargs(self):
+        return {
+            "num_objects": self.num_objects,
+            "object_scale": self.object_scale,
+            "angle_tolerance": self.angle_tolerance,
+            "gap_tolerance": self.gap_tolerance,
+            "min_edge_overlap": self.min_edge_overlap,
+            "render_mode": self.render_mode,
+        }
+
+    # ----- world -----------------------------------------------------------------------------
+
+    def _build_world(self) -> None:
+        """A fresh world each episode, so that an episode never depends on the previous one."""
+        self._world = world = physics.make_world(ARENA_HALF)
+        self._blocks = []
+        for _ in range(self.num_objects):
+            body = world.CreateDynamicBody(
+                position=(0.0, 0.0),
+                allowSleep=False,
+                linearDamping=BLOCK_DAMPING,
+                angularDamping=BLOCK_DAMPING,
+                bullet=True,  # continuous collision: a block pushed fast stops at another's face
+            )
+            body.CreatePolygonFixture(
+                box=(self.half, self.half),
+                density=BLOCK_DENSITY,
+                friction=FRICTION,
+                categoryBits=physics.CATEGORY_OBJECT,
+                maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT | physics.CATEGORY_AGENT,
+            )
+            self._blocks.append(body)
+        self._agent = world.CreateDynamicBody(
+            position=(0.0, 0.0),
+            allowSleep=False,
+            linearDamping=AGENT_LINEAR_DAMPING,
+            angularDamping=AGENT_ANGULAR_DAMPING,
+        )
+        self._agent.CreateCircleFixture(
+            radius=AGENT_RADIUS,
+            density=AGENT_DENSITY,
+            friction=FRICTION,
+            categoryBits=physics.CATEGORY_AGENT,
+            maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
+        )
+        n = self.num_objects
+        # x, y, angle, vx, vy, omega of every block (angle unwrapped, as Box2D keeps it)
+        self._pose = np.zeros((n, 6))
+        self._squares = np.zeros((n, 4))  # x, y, angle, half: the kernel's input
+        self._squares[:, 3] = self.half
+        self._connected = np.zeros((n, n), dtype=bool)
+        self._welds: dict[tuple[int, int], b2.weldJoint] = {}  # block pairs welded by the magnet
+        self._held = -1
+        self._grab_joint = None
+
+    def _read_bodies(self) -> None:
+        """Copy every block's and the agent's state out of Box2D."""
+        pose, squares = self._pose, self._squares
+        for i, body in enumerate(self._blocks):
+            p, v = body.position, body.linearVelocity
+            a = body.angle
+            pose[i] = p.x, p.y, a, v.x, v.y, body.angularVelocity
+            squares[i, 0], squares[i, 1], squares[i, 2] = p.x, p.y, a
+        body = self._agent
+        p, v = body.position, body.linearVelocity
+        self._agent_pose = (p.x, p.y, body.angle, v.x, v.y, body.angularVelocity)
+
+    def _weld(self, body_a, body_b, local_a=None, local_b=None, reference_angle=None):
+        """A rigid weld between two bodies, at their current relative pose unless given."""
+        if local_a is None:
+            mid = (body_a.worldCenter + body_b.worldCenter) * 0.5
+            local_a, local_b = body_a.GetLocalPoint(mid), body_b.GetLocalPoint(mid)
+            reference_angle = body_b.angle - body_a.angle
+        return self._world.CreateWeldJoint(
+            bodyA=body_a,
+            bodyB=body_b,
+            localAnchorA=tuple(local_a),
+            localAnchorB=tuple(local_b),
+            referenceAngle=float(reference_angle),
+            collideConnected=False,
+        )
+
+    # ----- grabbing --------------------------------------------------------------------------
+
+    def _grab(self) -> None:
+        """Weld the block nearest to the agent's rim, if it is within reach."""
+        gaps = [_circle_square_distance(self._agent_pose, sq, self.half) - AGENT_RADIUS for sq in self._pose]
+        i = int(np.argmin(gaps))
+        if gaps[i] > GRAB_REACH:
+            return
+        self._held = i
+        self._grab_joint = self._weld(self._agent, self._blocks[i])
+
+    def _release(self) -> None:
+        self._world.DestroyJoint(self._grab_joint)
+        self._grab_joint = None
+        self._held = -1
+
+    # ----- magnetism -------------------------------------------------------------------------
+
+    def _compound(self, i: int) -> set[int]:
+        """The blocks rigidly joined to block i by magnet welds (i included)."""
+        seen, todo = {i}, [i]
+        while todo:
+            k = todo.pop()
+            for m in np.flatnonzero(self._connected[k]):
+                if int(m) not in seen:
+                    seen.add(int(m))
+                    todo.append(int(m))
+        return seen
+
+    def _magnetise(self) -> None:
+        """Connect every new qualifying pair: snap one side flush, then weld (outside Box2D's step)."""
+        found = magnet.find_connections(self._squares, self.angle_tolerance, self.gap_tolerance, self.min_edge_overlap)
+        for (i, j), pose in zip(found.pairs.tolist(), found.poses):
+            if self._connected[i, j]:
+                continue
+            comp_i, comp_j = self._compound(i), self._compound(j)
+            if j not in comp_i:
+                self._snap(i, j, pose, comp_i, comp_j)
+                self._welds[(i, j)] = self._weld(self._blocks[i], self._blocks[j])
+            # blocks already in one compound are rigid together: mark the contact, weld nothing
+            self._connected[i, j] = self._connected[j, i] = True
+
+    def _snap(self, i: int, j: int, pose_j: np.ndarray, comp_i: set[int], comp_j: set[int]) -> None:
+        """Move j's compound by the rigid motion that puts j at ``pose_j``, or i's compound by its
+        inverse (the same relative result), whichever does not carry the agent, else the smaller."""
+        xj, yj, aj = self._pose[j, :3]
+        turn = float(pose_j[2]) - aj
+        move_i = self._held in comp_j or (self._held not in comp_i and len(comp_i) < len(comp_j))
+        if move_i:
+            centre, target, turn, moved = (pose_j[0], pose_j[1]), (xj, yj), -turn, comp_i
+        else:
+            centre, target, moved = (xj, yj), (pose_j[0], pose_j[1]), comp_j
+        c, s = math.cos(turn), math.sin(turn)
+        bodies = [self._blocks[k] for k in moved]
+        if self._held in moved:
+            bodies.append(self._agent)
+        for body in bodies:
+            p = body.position
+            dx, dy = p.x - centre[0], p.y - centre[1]
+            body.transform = ((target[0] + c * dx - s * dy, target[1] + s * dx + c * dy), body.angle + turn)
+        physics.after_teleport(self._world)
+        self._read_bodies()
+
+    # ----- step ------------------------------------------------------------------------------
+
+    def step(self, action):
+        if self._world is None:
+            raise RuntimeError("call reset() before step()")
+        fx, fy, torque, grab = validation.check_action(action, ACTION_COLUMNS)
+        if self._held >= 0 and grab <= 0.0:
+            self._release()
+        if self._held < 0 and grab > 0.0:
+            self._grab()
+        force, torque = (MAX_FORCE * fx, MAX_FORCE * fy), MAX_TORQUE * torque
+        agent = self._agent
+        for _ in range(SUBSTEPS):
+            agent.ApplyForceToCenter(force, True)
+            agent.ApplyTorque(torque, True)
+            self._world.Step(DT / SUBSTEPS, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS)
+        self._read_bodies()
+        self._magnetise()
+        obs = self._observation()
+        success = bool(self._connected[self._goal_a, self._goal_b])
+        return obs, float(success), False, False, self._info(success)
+
+    # ----- observation, reward, info ---------------------------------------------------------
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        pose = self._pose
+        objects = np.empty((self.num_objects, len(OBJECT_COLUMNS)), dtype=np.float32)
+        objects[:, 0:2] = pose[:, 0:2]
+        objects[:, 2] = np.cos(pose[:, 2])
+        objects[:, 3] = np.sin(pose[:, 2])
+        objects[:, 4:7] = pose[:, 3:6]
+        objects[:, 7] = 0.0
+        if self._held >= 0:
+            objects[self._held, 7] = 1.0
+        objects[:, 8] = self._connected.sum(axis=1)
+        x, y, a, vx, vy, w = self._agent_pose
+        agent = np.array([x, y, math.cos(a), math.sin(a), vx, vy, w, float(self._held >= 0)], dtype=np.float32)
+        return {"objects": objects, "agent": agent, "goal": self._goal.copy()}
+
+    def labels(self) -> dict[str, bool]:
+        """The paper's seven state labels for the current state and goal (see the class docstring)."""
+        a, b, c = self._goal_a, self._goal_b, self._connected
+        ab = bool(c[a, b])
+        others = np.delete(c[a], b).any(), np.delete(c[b], a).any()
+        out = {
+            "Grab-A": self._held == a,
+            "Grab-B": self._held == b,
+            "Connect-AB": ab,
+            "Connect-AB-Only": ab and int(c.sum()) == 2,
+            "Connect-AX": bool(others[0]),
+            "Connect-BX": bool(others[1]),
+        }
+        return {"No-Event": not any(out.values()), **out}
+
+    def _info(self, success: bool) -> dict[str, Any]:
+        return {"is_success": success, "connected": self._connected.copy(), "held": self._held, "labels": self.labels()}
+
+    # ----- reset -----------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        agent_layout = None
+        if isinstance(options, dict) and isinstance(options.get("layout"), dict) and "agent" in options["layout"]:
+            # the agent may carry an angle: (x, y) or (x, y, angle); check_reset_options takes x, y
+            agent_layout = np.asarray(options["layout"]["agent"], dtype=np.float64)
+            if agent_layout.shape not in ((2,), (3,)) or not np.all(np.isfinite(agent_layout)):
+                raise ValueError(f"layout 'agent' must be a finite (2,) x, y or (3,) x, y, angle, got shape {agent_layout.shape}")
+            options = {**options, "layout": {**options["layout"], "agent": agent_layout[:2]}}
+        goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS)
+        rng = self.np_random
+        if goal is None:
+            goal = self._draw_goal(rng)
+        objects = layout.get("objects") if layout else None
+        if objects is None:
+            objects = self._random_layout(rng)
+        else:
+            self._check_layout(objects)
+        if agent_layout is None:
+            agent_layout = self._random_agent(rng, objects)
+        else:
+            self._check_agent(agent_layout, objects)
+        if agent_layout.shape == (2,):
+            agent_layout = np.array([*agent_layout, 0.0])
+
+        self._build_world()
+        self._set_goal(goal)
+        for body, (x, y, a) in zip(self._blocks, objects):
+            body.transform = ((float(x), float(y)), float(a))
+        self._agent.transform = ((float(agent_layout[0]), float(agent_layout[1])), float(agent_layout[2]))
+        physics.after_teleport(self._world)
+        self._read_bodies()
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), self._info(False)
+
+    def _random_layout(self, rng: np.random.Generator) -> np.ndarray:
+        # circumscribed circles apart by a margin: no two blocks touch, whatever their angles
+        lim = ARENA_HALF - self.half * math.sqrt(2) - LAYOUT_MARGIN
+        min_dist = 2 * self.half * math.sqrt(2) + LAYOUT_MARGIN
+        for _ in range(100):
+            xy = []
+            for _ in range(2000):
+                p = rng.uniform(-lim, lim, size=2)
+                if all(math.hypot(p[0] - q[0], p[1] - q[1]) >= min_dist for q in xy):
+                    xy.append(p)
+                    if len(xy) == self.num_objects:
+                        angles = rng.uniform(-math.pi, math.pi, size=(self.num_objects, 1))
+                        return np.hstack([np.array(xy), angles])
+        raise RuntimeError("could not place the blocks without overlap; lower object_scale")
+
+    def _random_agent(self, rng: np.random.Generator, objects: np.ndarray) -> np.ndarray:
+        lim = ARENA_HALF - AGENT_RADIUS - LAYOUT_MARGIN
+        for _ in range(10000):
+            p = rng.uniform(-lim, lim, size=2)
+            if all(_circle_square_distance(p, sq, self.half) > AGENT_RADIUS + LAYOUT_MARGIN for sq in objects):
+                return np.array([*p, rng.uniform(-math.pi, math.pi)])
+        raise RuntimeError("could not place the agent clear of the blocks")
+
+    def _check_layout(self, objects: np.ndarray) -> None:
+        for i, (x, y, a) in enumerate(objects):
+            reach = _square_reach(a, self.half)
+            if abs(x) + reach > ARENA_HALF + 1e-9 or abs(y) + reach > ARENA_HALF + 1e-9:
+                raise ValueError(f"layout 'objects': block {i} at ({x:.3f}, {y:.3f}) is not inside the arena [-{ARENA_HALF}, {ARENA_HALF}]^2")
+        # blocks may touch (a connected pair does) but not overlap: shrink them a hair and test
+        shrunk = np.hstack([objects, np.full((len(objects), 1), self.half - 1e-6)])
+        for i in range(len(objects)):
+            for j in range(i):
+                if magnet.square_distance(shrunk[i], shrunk[j]) == 0.0:
+                    raise ValueError(f"layout 'objects': blocks {j} and {i} overlap")
+
+    def _check_agent(self, agent: np.ndarray, objects: np.ndarray) -> None:
+        if np.any(np.abs(agent[:2]) > ARENA_HALF - AGENT_RADIUS):
+            raise ValueError(f"layout 'agent' must lie within +-{ARENA_HALF - AGENT_RADIUS} world units")
+        for i, sq in enumerate(objects):
+            if _circle_square_distance(agent[:2], sq, self.half) < AGENT_RADIUS - 1e-6:
+                raise ValueError(f"layout 'agent' overlaps block {i}")
+
+    def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The ``reset`` layout that puts blocks and agent where ``obs`` shows them."""
+        o, ag = obs["objects"].astype(np.float64), obs["agent"].astype(np.float64)
+        angles = np.arctan2(o[:, 3], o[:, 2])
+        return {"objects": np.column_stack([o[:, 0], o[:, 1], angles]), "agent": np.array([ag[0], ag[1], math.atan2(ag[3], ag[2])])}
+
+    # ----- snapshots -------------------------------------------------------------------------
+
+    def get_state(self) -> dict[str, Any]:
+        """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
+        if self._world is None:
+            raise RuntimeError("call reset() before get_state()")
+        bodies = self._blocks + [self._agent]
+        joints = []
+        # in the world's solving order, so that a restored world solves them in the same order
+        for joint in self._world.joints:
+            a, b = bodies.index(joint.bodyA), bodies.index(joint.bodyB)
+            joints.append((a, b, tuple(joint.GetLocalAnchorA()), tuple(joint.GetLocalAnchorB()), joint.GetReferenceAngle()))
+        return {
+            **{k: v for k, v in self._init_kwargs().items() if k != "render_mode"},
+            "goal": self._goal.copy(),
+            "bodies": np.array([(*b.position, b.angle, *b.linearVelocity, b.angularVelocity) for b in bodies]),
+            "joints": joints,
+            "connected": self._connected.copy(),
+            "held": self._held,
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments)."""
+        self._check_same_configuration(state)
+        self._build_world()
+        self._set_goal(state["goal"])
+        bodies = self._blocks + [self._agent]
+        for body, (x, y, a, vx, vy, w) in zip(bodies, np.asarray(state["bodies"], dtype=np.float64)):
+            body.transform = ((float(x), float(y)), float(a))
+            body.linearVelocity = (float(vx), float(vy))
+            body.angularVelocity = float(w)
+        self._connected[:] = state["connected"]
+        self._held = int(state["held"])
+        agent = len(self._blocks)
+        for a, b, local_a, local_b, ref in reversed(state["joints"]):  # Box2D prepends new joints
+            joint = self._weld(bodies[a], bodies[b], local_a, local_b, ref)
+            if a == agent:
+                self._grab_joint = joint
+            else:
+                self._welds[(a, b)] = joint
+        physics.after_teleport(self._world)
+        self._read_bodies()
+
+    # ----- rendering -------------------------------------------------------------------------
+
+    def _draw(self, canvas: rendering.Canvas) -> None:
+        a, b = self._goal_a, self._goal_b
+        square = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) * self.half
+        for i, (x, y, angle) in enumerate(self._pose[:, :3]):
+            rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+            base = rendering.GOAL_A if i == a else rendering.GOAL_B if i == b else rendering.OTHER
+            outline = rendering.AGENT if i == self._held else (30, 30, 30)
+            canvas.polygon(square @ rot.T + (x, y), base, outline=outline, width=4 if i == self._held else 2)
+        for i, j in zip(*np.nonzero(np.triu(self._connected))):
+            canvas.line(self._pose[i, :2], self._pose[j, :2], (250, 200, 40), width=5)
+        x, y, angle = self._agent_pose[:3]
+        canvas.circle(x, y, AGENT_RADIUS, rendering.AGENT)
+        tip = (x + AGENT_RADIUS * math.cos(angle), y + AGENT_RADIUS * math.sin(angle))
+        canvas.line((x, y), tip, (255, 255, 255), width=3)
+
+
+def _square_reach(angle: float, half: float) -> float:
+    """Half the extent of a square turned by ``angle`` along x (and along y)."""
+    return half * (abs(math.cos(angle)) + abs(math.sin(angle)))
+
+
+def _circle_square_distance(p, square, half: float) -> float:
+    """Distance from point p to a square (x, y, angle) of half side ``half``; 0 inside."""
+    x, y, a = square[:3]
+    c, s = math.cos(a), math.sin(a)
+    dx, dy = p[0] - x, p[1] - y
+    lx, ly = abs(c * dx + s * dy) - half, abs(-s * dx + c * dy) - half
+    return math.hypot(max(lx, 0.0), max(ly, 0.0))
