@@ -2,10 +2,12 @@
 
 Compares steps per second, with uniformly random actions and resets included, of
 
-- coil's StackingBox (4 objects), made with ``gym.make`` as a user makes it, and unwrapped;
+- coil's StackingBox (4 objects) and MagneticBlocks (4 and 8 objects), made with ``gym.make`` as a
+  user makes them, and unwrapped;
 - Gymnasium's ``LunarLanderContinuous-v3``, another Box2D environment, made the same way;
-- a raw Box2D loop over the same bodies (same world, walls, boxes and cursor) that only sets the
-  cursor's velocity, steps the world and reads every body's position and velocity into NumPy:
+- for each coil env, a raw Box2D loop over the very same bodies (the env's own world after a
+  reset) that only drives the agent (StackingBox: sets its velocity; MagneticBlocks: applies a
+  force and a torque), steps the world as the env does and reads every body's state into NumPy:
   the cost of the physics alone, which no wrapper can beat.
 
 The rounds are interleaved and the ratios are medians over rounds. Usage::
@@ -26,9 +28,10 @@ import gymnasium as gym
 import numpy as np
 
 import coil  # noqa: F401  (registers the environments)
-from coil.envs import physics, stacking_box
+from coil.envs import magnetic_blocks, physics, stacking_box
 
 BATCH = 1000  # steps between clock reads
+COIL_CASES = [("coil/StackingBox-v0", 4), ("coil/MagneticBlocks-v0", 4), ("coil/MagneticBlocks-v0", 8)]
 
 
 def env_loop(env, seconds: float, seed: int) -> float:
@@ -46,52 +49,54 @@ def env_loop(env, seconds: float, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def raw_stacking_world(num_objects: int, seed: int):
-    """StackingBox's bodies, built as the env builds them, without any of the env's rules."""
-    rng = np.random.default_rng(seed)
-    world = physics.make_world(stacking_box.ARENA_HALF)
-    half = stacking_box.BOX_HALF
-    bodies = []
-    for k in range(num_objects):
-        body = world.CreateDynamicBody(
-            position=(-2.0 + 1.2 * k, float(rng.uniform(-2, 2))),
-            fixedRotation=True,
-            allowSleep=False,
-            linearDamping=stacking_box.FLOOR_DAMPING,
-            bullet=True,
-        )
-        body.CreatePolygonFixture(
-            box=(half, half),
-            density=stacking_box.BOX_DENSITY,
-            categoryBits=physics.CATEGORY_OBJECT,
-            maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
-        )
-        bodies.append(body)
-    agent = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
-    agent.CreateCircleFixture(
-        radius=stacking_box.AGENT_RADIUS,
-        density=1.0,
-        categoryBits=physics.CATEGORY_AGENT,
-        maskBits=physics.CATEGORY_WALL,
-    )
-    return world, agent, bodies + [agent]
+def read_positions_and_velocities(bodies) -> np.ndarray:
+    rows = []
+    for b in bodies:
+        p, v = b.position, b.linearVelocity
+        rows.append((p.x, p.y, v.x, v.y))
+    return np.array(rows)
 
 
-def raw_loop(num_objects: int, seconds: float, seed: int) -> float:
-    world, agent, bodies = raw_stacking_world(num_objects, seed)
+def read_poses_and_velocities(bodies) -> np.ndarray:
+    rows = []
+    for b in bodies:
+        p, v = b.position, b.linearVelocity
+        rows.append((p.x, p.y, b.angle, v.x, v.y, b.angularVelocity))
+    return np.array(rows)
+
+
+def raw_loop(env_id: str, num_objects: int, seconds: float, seed: int) -> float:
+    """Steps per second of the env's own Box2D world, driven and read with no env logic."""
+    env = gym.make(env_id, num_objects=num_objects).unwrapped
+    env.reset(seed=seed)
+    world, agent = env._world, env._agent
     rng = np.random.default_rng(seed)
-    velocities = [tuple(v) for v in rng.uniform(-2, 2, (BATCH, 2))]
-    dt, vel_it, pos_it = stacking_box.DT, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS
+    vel_it, pos_it = physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS
+    if env_id == "coil/StackingBox-v0":  # boxes never turn: positions and velocities only
+        bodies, read_state = env._boxes + [agent], read_positions_and_velocities
+        velocities = [tuple(v) for v in rng.uniform(-1, 1, (BATCH, 2)) * stacking_box.MAX_SPEED]
+
+        def drive(k):
+            agent.linearVelocity = velocities[k]
+            world.Step(stacking_box.DT, vel_it, pos_it)
+
+    else:
+        bodies, read_state = env._blocks + [agent], read_poses_and_velocities
+        forces = [tuple(f) for f in rng.uniform(-1, 1, (BATCH, 2)) * magnetic_blocks.MAX_FORCE]
+        torques = (rng.uniform(-1, 1, BATCH) * magnetic_blocks.MAX_TORQUE).tolist()
+        h = magnetic_blocks.DT / magnetic_blocks.SUBSTEPS
+
+        def drive(k):
+            for _ in range(magnetic_blocks.SUBSTEPS):
+                agent.ApplyForceToCenter(forces[k], True)
+                agent.ApplyTorque(torques[k], True)
+                world.Step(h, vel_it, pos_it)
+
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        for v in velocities:
-            agent.linearVelocity = v
-            world.Step(dt, vel_it, pos_it)
-            rows = []
-            for b in bodies:
-                p, u = b.position, b.linearVelocity
-                rows.append((p.x, p.y, u.x, u.y))
-            np.array(rows)
+        for k in range(BATCH):
+            drive(k)
+            read_state(bodies)
         steps += BATCH
     return steps / (time.perf_counter() - start)
 
@@ -103,35 +108,39 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env_speed.json")
     args = parser.parse_args()
 
-    cases = {
-        "StackingBox-4 (gym.make)": lambda s: env_loop(gym.make("coil/StackingBox-v0", num_objects=4), args.seconds, s),
-        "StackingBox-4 (unwrapped)": lambda s: env_loop(
-            gym.make("coil/StackingBox-v0", num_objects=4).unwrapped, args.seconds, s
-        ),
-        "LunarLanderContinuous-v3 (gym.make)": lambda s: env_loop(gym.make("LunarLanderContinuous-v3"), args.seconds, s),
-        "raw Box2D loop, StackingBox-4 bodies": lambda s: raw_loop(4, args.seconds, s),
-    }
+    lunar = "LunarLanderContinuous-v3 (gym.make)"
+    cases = {lunar: lambda s: env_loop(gym.make("LunarLanderContinuous-v3"), args.seconds, s)}
+    for env_id, n in COIL_CASES:
+        name = f"{env_id.split('/')[1].removesuffix('-v0')}-{n}"
+        cases[f"{name} (gym.make)"] = lambda s, e=env_id, n=n: env_loop(gym.make(e, num_objects=n), args.seconds, s)
+        cases[f"{name} (unwrapped)"] = lambda s, e=env_id, n=n: env_loop(
+            gym.make(e, num_objects=n).unwrapped, args.seconds, s
+        )
+        cases[f"{name} raw Box2D loop"] = lambda s, e=env_id, n=n: raw_loop(e, n, args.seconds, s)
+
     rates = {name: [] for name in cases}
     for r in range(args.rounds):
         for name, run in cases.items():
             rates[name].append(run(r))
 
-    sb, sb_raw = rates["StackingBox-4 (gym.make)"], rates["StackingBox-4 (unwrapped)"]
-    lunar, raw = rates["LunarLanderContinuous-v3 (gym.make)"], rates["raw Box2D loop, StackingBox-4 bodies"]
-    ratios = {
-        "StackingBox / LunarLanderContinuous (both gym.make)": statistics.median(a / b for a, b in zip(sb, lunar)),
-        "StackingBox cost per step / raw loop's (gym.make)": statistics.median(b / a for a, b in zip(sb, raw)),
-        "StackingBox cost per step / raw loop's (unwrapped)": statistics.median(b / a for a, b in zip(sb_raw, raw)),
-    }
+    ratios = {}
+    for env_id, n in COIL_CASES:
+        name = f"{env_id.split('/')[1].removesuffix('-v0')}-{n}"
+        made, bare, raw = rates[f"{name} (gym.make)"], rates[f"{name} (unwrapped)"], rates[f"{name} raw Box2D loop"]
+        ratios[f"{name} / LunarLanderContinuous (both gym.make)"] = statistics.median(
+            a / b for a, b in zip(made, rates[lunar])
+        )
+        ratios[f"{name} cost per step / raw loop's (gym.make)"] = statistics.median(b / a for a, b in zip(made, raw))
+        ratios[f"{name} cost per step / raw loop's (unwrapped)"] = statistics.median(b / a for a, b in zip(bare, raw))
     result = {
-        "command": "python benchmarks/env_speed.py " + f"--seconds {args.seconds} --rounds {args.rounds}",
+        "command": f"python benchmarks/env_speed.py --seconds {args.seconds} --rounds {args.rounds}",
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
         "steps_per_second_median": {k: round(statistics.median(v)) for k, v in rates.items()},
         "ratios_median": {k: round(v, 2) for k, v in ratios.items()},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    width = max(map(len, rates))
+    width = max(map(len, list(rates) + list(ratios)))
     for name, v in rates.items():
         print(f"{name:<{width}}  {statistics.median(v):>9,.0f} steps/s")
     for name, v in ratios.items():

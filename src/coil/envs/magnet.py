@@ -23,6 +23,8 @@ class Connections(NamedTuple):
 
 
 def _as_squares(squares, name: str) -> np.ndarray:
+    if isinstance(squares, np.ndarray) and squares.dtype == np.float64:
+        return squares  # the kernel reads strided float64 arrays as they are
     arr = np.asarray(squares)
     if arr.dtype.kind not in "fiu":
         raise ValueError(f"{name} must be a real-valued numeric array, got dtype {arr.dtype}")

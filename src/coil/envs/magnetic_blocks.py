@@ -27,13 +27,13 @@ BLOCK_DAMPING = 4.0  # floor friction on blocks: linear and angular damping, 1/s
 AGENT_RADIUS = 0.15
 AGENT_DENSITY = 5.0  # the agent weighs about as much as a block
 AGENT_LINEAR_DAMPING = 4.0
-AGENT_ANGULAR_DAMPING = 15.0  # Box2D damps by (1 - dt * damping) per step: keep it well below FPS * SUBSTEPS
+AGENT_ANGULAR_DAMPING = 7.5  # Box2D damps by (1 - dt * damping) per step: keep it well below FPS * SUBSTEPS
 MAX_FORCE = 2.5  # at |action| = 1, newtons (world units, kg, s)
 MAX_TORQUE = 1.0
 GRAB_REACH = 0.08  # a block this close to the agent's rim can be grabbed
 FPS = 10
 DT = 1.0 / FPS
-SUBSTEPS = 2  # Box2D steps per environment step, for stiff weld joints
+SUBSTEPS = 1  # Box2D steps per environment step (2 stiffens welds a little, at twice the cost)
 FRICTION = 0.3
 # Default magnet tolerances; the gap scales with the block size on top of Box2D's polygon skin,
 # which keeps blocks pushed together about 0.015-0.02 apart at every size.
@@ -223,10 +223,9 @@ class MagneticBlocksEnv(ObjectEnv):
             maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
         )
         n = self.num_objects
-        # x, y, angle, vx, vy, omega of every block (angle unwrapped, as Box2D keeps it)
-        self._pose = np.zeros((n, 6))
-        self._squares = np.zeros((n, 4))  # x, y, angle, half: the kernel's input
-        self._squares[:, 3] = self.half
+        # x, y, angle, half, vx, vy, omega of every block (angle unwrapped, as Box2D keeps it);
+        # its first four columns are the magnet kernel's input
+        self._pose = np.zeros((n, 7))
         self._connected = np.zeros((n, n), dtype=bool)
         self._welds: dict[tuple[int, int], b2.weldJoint] = {}  # block pairs welded by the magnet
         self._held = -1
@@ -234,15 +233,20 @@ class MagneticBlocksEnv(ObjectEnv):
 
     def _read_bodies(self) -> None:
         """Copy every block's and the agent's state out of Box2D."""
-        pose, squares = self._pose, self._squares
-        for i, body in enumerate(self._blocks):
+        rows, half = [], self.half
+        for body in self._blocks:
             p, v = body.position, body.linearVelocity
-            a = body.angle
-            pose[i] = p.x, p.y, a, v.x, v.y, body.angularVelocity
-            squares[i, 0], squares[i, 1], squares[i, 2] = p.x, p.y, a
+            rows.append((p.x, p.y, body.angle, half, v.x, v.y, body.angularVelocity))
+        self._rows = rows
+        self._pose = np.array(rows)
         body = self._agent
         p, v = body.position, body.linearVelocity
         self._agent_pose = (p.x, p.y, body.angle, v.x, v.y, body.angularVelocity)
+
+    def _events_changed(self) -> None:
+        """Recompute what depends only on the grab and the connections (not on motion)."""
+        self._degree = self._connected.sum(axis=1).tolist()
+        self._labels = self._compute_labels()
 
     def _weld(self, body_a, body_b, local_a=None, local_b=None, reference_angle=None):
         """A rigid weld between two bodies, at their current relative pose unless given."""
@@ -263,17 +267,25 @@ class MagneticBlocksEnv(ObjectEnv):
 
     def _grab(self) -> None:
         """Weld the block nearest to the agent's rim, if it is within reach."""
-        gaps = [_circle_square_distance(self._agent_pose, sq, self.half) - AGENT_RADIUS for sq in self._pose]
-        i = int(np.argmin(gaps))
-        if gaps[i] > GRAB_REACH:
+        ax, ay = self._agent_pose[:2]
+        reach = (self.half * math.sqrt(2) + AGENT_RADIUS + GRAB_REACH) ** 2
+        near = [i for i, (x, y, *_) in enumerate(self._rows) if (x - ax) ** 2 + (y - ay) ** 2 <= reach]
+        if not near:  # the common case, decided without geometry
             return
+        gaps = _point_square_distances((ax, ay), self._pose[near, :3], self.half) - AGENT_RADIUS
+        k = int(np.argmin(gaps))
+        if gaps[k] > GRAB_REACH:
+            return
+        i = near[k]
         self._held = i
         self._grab_joint = self._weld(self._agent, self._blocks[i])
+        self._events_changed()
 
     def _release(self) -> None:
         self._world.DestroyJoint(self._grab_joint)
         self._grab_joint = None
         self._held = -1
+        self._events_changed()
 
     # ----- magnetism -------------------------------------------------------------------------
 
@@ -290,16 +302,19 @@ class MagneticBlocksEnv(ObjectEnv):
 
     def _magnetise(self) -> None:
         """Connect every new qualifying pair: snap one side flush, then weld (outside Box2D's step)."""
-        found = magnet.find_connections(self._squares, self.angle_tolerance, self.gap_tolerance, self.min_edge_overlap)
-        for (i, j), pose in zip(found.pairs.tolist(), found.poses):
-            if self._connected[i, j]:
-                continue
+        found = magnet.find_connections(self._pose[:, :4], self.angle_tolerance, self.gap_tolerance, self.min_edge_overlap)
+        if not len(found.pairs):
+            return
+        new = [(i, j, pose) for (i, j), pose in zip(found.pairs.tolist(), found.poses) if not self._connected[i, j]]
+        for i, j, pose in new:
             comp_i, comp_j = self._compound(i), self._compound(j)
             if j not in comp_i:
                 self._snap(i, j, pose, comp_i, comp_j)
                 self._welds[(i, j)] = self._weld(self._blocks[i], self._blocks[j])
             # blocks already in one compound are rigid together: mark the contact, weld nothing
             self._connected[i, j] = self._connected[j, i] = True
+        if new:
+            self._events_changed()
 
     def _snap(self, i: int, j: int, pose_j: np.ndarray, comp_i: set[int], comp_j: set[int]) -> None:
         """Move j's compound by the rigid motion that puts j at ``pose_j``, or i's compound by its
@@ -347,37 +362,36 @@ class MagneticBlocksEnv(ObjectEnv):
     # ----- observation, reward, info ---------------------------------------------------------
 
     def _observation(self) -> dict[str, np.ndarray]:
-        pose = self._pose
-        objects = np.empty((self.num_objects, len(OBJECT_COLUMNS)), dtype=np.float32)
-        objects[:, 0:2] = pose[:, 0:2]
-        objects[:, 2] = np.cos(pose[:, 2])
-        objects[:, 3] = np.sin(pose[:, 2])
-        objects[:, 4:7] = pose[:, 3:6]
-        objects[:, 7] = 0.0
-        if self._held >= 0:
-            objects[self._held, 7] = 1.0
-        objects[:, 8] = self._connected.sum(axis=1)
+        held, cos, sin, degree = self._held, math.cos, math.sin, self._degree
+        # rows are (x, y, angle, half, vx, vy, omega); the observation shows cos and sin of the angle
+        objects = np.array(
+            [(r[0], r[1], cos(r[2]), sin(r[2]), r[4], r[5], r[6], float(i == held), degree[i]) for i, r in enumerate(self._rows)],
+            dtype=np.float32,
+        )
         x, y, a, vx, vy, w = self._agent_pose
         agent = np.array([x, y, math.cos(a), math.sin(a), vx, vy, w, float(self._held >= 0)], dtype=np.float32)
         return {"objects": objects, "agent": agent, "goal": self._goal.copy()}
 
     def labels(self) -> dict[str, bool]:
         """The paper's seven state labels for the current state and goal (see the class docstring)."""
+        return dict(self._labels)
+
+    def _compute_labels(self) -> dict[str, bool]:
         a, b, c = self._goal_a, self._goal_b, self._connected
         ab = bool(c[a, b])
-        others = np.delete(c[a], b).any(), np.delete(c[b], a).any()
+        degree_a, degree_b = self._degree[a], self._degree[b]
         out = {
             "Grab-A": self._held == a,
             "Grab-B": self._held == b,
             "Connect-AB": ab,
-            "Connect-AB-Only": ab and int(c.sum()) == 2,
-            "Connect-AX": bool(others[0]),
-            "Connect-BX": bool(others[1]),
+            "Connect-AB-Only": ab and sum(self._degree) == 2,
+            "Connect-AX": degree_a - ab > 0,
+            "Connect-BX": degree_b - ab > 0,
         }
         return {"No-Event": not any(out.values()), **out}
 
     def _info(self, success: bool) -> dict[str, Any]:
-        return {"is_success": success, "connected": self._connected.copy(), "held": self._held, "labels": self.labels()}
+        return {"is_success": success, "connected": self._connected.copy(), "held": self._held, "labels": dict(self._labels)}
 
     # ----- reset -----------------------------------------------------------------------------
 
@@ -413,6 +427,7 @@ class MagneticBlocksEnv(ObjectEnv):
         self._agent.transform = ((float(agent_layout[0]), float(agent_layout[1])), float(agent_layout[2]))
         physics.after_teleport(self._world)
         self._read_bodies()
+        self._events_changed()
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info(False)
@@ -436,7 +451,7 @@ class MagneticBlocksEnv(ObjectEnv):
         lim = ARENA_HALF - AGENT_RADIUS - LAYOUT_MARGIN
         for _ in range(10000):
             p = rng.uniform(-lim, lim, size=2)
-            if all(_circle_square_distance(p, sq, self.half) > AGENT_RADIUS + LAYOUT_MARGIN for sq in objects):
+            if np.all(_point_square_distances(p, objects, self.half) > AGENT_RADIUS + LAYOUT_MARGIN):
                 return np.array([*p, rng.uniform(-math.pi, math.pi)])
         raise RuntimeError("could not place the agent clear of the blocks")
 
@@ -455,9 +470,9 @@ class MagneticBlocksEnv(ObjectEnv):
     def _check_agent(self, agent: np.ndarray, objects: np.ndarray) -> None:
         if np.any(np.abs(agent[:2]) > ARENA_HALF - AGENT_RADIUS):
             raise ValueError(f"layout 'agent' must lie within +-{ARENA_HALF - AGENT_RADIUS} world units")
-        for i, sq in enumerate(objects):
-            if _circle_square_distance(agent[:2], sq, self.half) < AGENT_RADIUS - 1e-6:
-                raise ValueError(f"layout 'agent' overlaps block {i}")
+        inside = np.flatnonzero(_point_square_distances(agent[:2], objects, self.half) < AGENT_RADIUS - 1e-6)
+        if inside.size:
+            raise ValueError(f"layout 'agent' overlaps block {inside[0]}")
 
     def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The ``reset`` layout that puts blocks and agent where ``obs`` shows them."""
@@ -507,6 +522,7 @@ class MagneticBlocksEnv(ObjectEnv):
                 self._welds[(a, b)] = joint
         physics.after_teleport(self._world)
         self._read_bodies()
+        self._events_changed()
 
     # ----- rendering -------------------------------------------------------------------------
 
@@ -531,10 +547,10 @@ def _square_reach(angle: float, half: float) -> float:
     return half * (abs(math.cos(angle)) + abs(math.sin(angle)))
 
 
-def _circle_square_distance(p, square, half: float) -> float:
-    """Distance from point p to a square (x, y, angle) of half side ``half``; 0 inside."""
-    x, y, a = square[:3]
-    c, s = math.cos(a), math.sin(a)
-    dx, dy = p[0] - x, p[1] - y
-    lx, ly = abs(c * dx + s * dy) - half, abs(-s * dx + c * dy) - half
-    return math.hypot(max(lx, 0.0), max(ly, 0.0))
+def _point_square_distances(p, squares: np.ndarray, half: float) -> np.ndarray:
+    """Distance from point p to each square (x, y, angle) rows of half side ``half``; 0 inside."""
+    c, s = np.cos(squares[:, 2]), np.sin(squares[:, 2])
+    dx, dy = p[0] - squares[:, 0], p[1] - squares[:, 1]
+    lx = np.maximum(np.abs(c * dx + s * dy) - half, 0.0)
+    ly = np.maximum(np.abs(-s * dx + c * dy) - half, 0.0)
+    return np.hypot(lx, ly)

@@ -12,10 +12,13 @@ def check_action(action, columns: tuple[str, ...]) -> list[float]:
 
     Raises ValueError for a wrong shape, a non-numeric value, NaN or inf.
     """
-    try:
-        arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"action must be {len(columns)} numbers ({', '.join(columns)}), got {action!r}") from err
+    if isinstance(action, np.ndarray) and action.dtype.kind == "f":
+        arr = action  # the usual case: no conversion needed
+    else:
+        try:
+            arr = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action must be {len(columns)} numbers ({', '.join(columns)}), got {action!r}") from err
     if arr.shape != (len(columns),):
         raise ValueError(f"action must have shape ({len(columns)},) ({', '.join(columns)}), got shape {arr.shape}")
     values = arr.tolist()
