@@ -269,7 +269,7 @@ class MagneticBlocksEnv(ObjectEnv):
         """Weld the block nearest to the agent's rim, if it is within reach."""
         ax, ay = self._agent_pose[:2]
         reach = (self.half * math.sqrt(2) + AGENT_RADIUS + GRAB_REACH) ** 2
-        near = [i for i, (x, y, *_) in enumerate(self._rows) if (x - ax) ** 2 + (y - ay) ** 2 <= reach]
+        near = [i for i, r in enumerate(self._rows) if (r[0] - ax) ** 2 + (r[1] - ay) ** 2 <= reach]
         if not near:  # the common case, decided without geometry
             return
         gaps = _point_square_distances((ax, ay), self._pose[near, :3], self.half) - AGENT_RADIUS
