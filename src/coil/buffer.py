@@ -1,0 +1,150 @@
+"""The replay buffer of factored transitions, and the counterfactual intervention on object B.
+
+COIL (AAAI-24), "Learning Interaction Skills with Counterfactual Forward Model": "an easy yet
+effective way to yield in-distribution randomization is to randomly sample an object state from
+the replay buffer"; adding Gaussian noise to o_B is the alternative the paper mentions.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from coil.config import BufferConfig
+
+
+class Batch(NamedTuple):
+    """A batch of transitions as tensors; object observations are (B, N, D)."""
+
+    objects: torch.Tensor  # (B, N, D)
+    agent: torch.Tensor  # (B, Da)
+    goal: torch.Tensor  # (B, 2) int64: (A, B)
+    action: torch.Tensor  # (B, Dact)
+    reward: torch.Tensor  # (B,) the environment's own reward
+    next_objects: torch.Tensor  # (B, N, D)
+    next_agent: torch.Tensor  # (B, Da)
+    done: torch.Tensor  # (B,) 1.0 where the episode terminated (not truncated): no bootstrap
+    extras: dict[str, torch.Tensor]  # per-transition info kept for analysis, e.g. state labels
+
+
+def factored(obs) -> dict[str, np.ndarray]:
+    """coil's observation dict; a plain vector observation becomes one 'object', no agent, goal (0, 0)."""
+    if isinstance(obs, dict):
+        return obs
+    return {
+        "objects": np.asarray(obs, dtype=np.float32).reshape(1, -1),
+        "agent": np.zeros(0, dtype=np.float32),
+        "goal": np.zeros(2, dtype=np.int64),
+    }
+
+
+class ReplayBuffer:
+    """A NumPy ring buffer of object-centric transitions, stored as float32.
+
+    Plain vector observations fit too: store them as ``objects`` of shape (1, D) with an empty
+    agent and goal (see :meth:`for_spaces`).
+    """
+
+    def __init__(
+        self,
+        num_objects: int,
+        object_dim: int,
+        agent_dim: int,
+        action_dim: int,
+        config: BufferConfig = BufferConfig(),
+        extras: dict[str, tuple[tuple[int, ...], np.dtype]] | None = None,
+        device: str | torch.device = "cpu",
+    ):
+        self.config = config
+        self.capacity = c = config.capacity
+        self.device = torch.device(device)
+        self.objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
+        self.next_objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
+        self.agent = np.zeros((c, agent_dim), dtype=np.float32)
+        self.next_agent = np.zeros((c, agent_dim), dtype=np.float32)
+        self.goal = np.zeros((c, 2), dtype=np.int16)
+        self.action = np.zeros((c, action_dim), dtype=np.float32)
+        self.reward = np.zeros(c, dtype=np.float32)
+        self.done = np.zeros(c, dtype=np.float32)
+        self.extras = {k: np.zeros((c, *shape), dtype=dtype) for k, (shape, dtype) in (extras or {}).items()}
+        self.pos = 0  # where the next transition goes
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the stored arrays (allocated for the full capacity)."""
+        arrays = [self.objects, self.next_objects, self.agent, self.next_agent, self.goal, self.action, self.reward, self.done]
+        return sum(a.nbytes for a in arrays + list(self.extras.values()))
+
+    def add(self, obs: dict, action, reward: float, next_obs: dict, terminated: bool, extras: dict | None = None) -> None:
+        """Store one transition; ``obs`` and ``next_obs`` are the env's observations."""
+        obs, next_obs = factored(obs), factored(next_obs)
+        i = self.pos
+        self.objects[i] = obs["objects"]
+        self.agent[i] = obs["agent"]
+        self.goal[i] = obs["goal"]
+        self.action[i] = action
+        self.reward[i] = reward
+        self.next_objects[i] = next_obs["objects"]
+        self.next_agent[i] = next_obs["agent"]
+        self.done[i] = float(terminated)
+        for k, v in (extras or {}).items():
+            self.extras[k][i] = v
+        self.pos = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """A uniform batch of stored transitions (with replacement)."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        idx = rng.integers(0, self.size, size=batch_size)
+        t = self._tensor
+        return Batch(
+            objects=t(self.objects[idx]),
+            agent=t(self.agent[idx]),
+            goal=t(self.goal[idx].astype(np.int64)),
+            action=t(self.action[idx]),
+            reward=t(self.reward[idx]),
+            next_objects=t(self.next_objects[idx]),
+            next_agent=t(self.next_agent[idx]),
+            done=t(self.done[idx]),
+            extras={k: t(v[idx]) for k, v in self.extras.items()},
+        )
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(array).to(self.device, non_blocking=True)
+
+    def sample_object_states(self, shape: tuple[int, ...], rng: np.random.Generator) -> torch.Tensor:
+        """Object states drawn from random object rows of random stored transitions: (*shape, D)."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        n = int(np.prod(shape))
+        rows = rng.integers(0, self.size, size=n)
+        which = rng.integers(0, self.objects.shape[1], size=n)
+        return self._tensor(self.objects[rows, which].reshape(*shape, -1))
+
+    def counterfactual(self, o_b: torch.Tensor, k: int, rng: np.random.Generator) -> torch.Tensor:
+        """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
+
+        ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
+        noise of ``noise_std`` to o_B.
+        """
+        if self.config.intervention == "buffer":
+            return self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
+        noise = torch.from_numpy(rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
+        return o_b.unsqueeze(1) + self.config.noise_std * noise.to(o_b.device)  # (B, K, D)
+
+    @classmethod
+    def for_spaces(cls, observation_space, action_space, config: BufferConfig = BufferConfig(), **kwargs) -> "ReplayBuffer":
+        """A buffer shaped for an env: a coil Dict observation, or a plain Box observation."""
+        from gymnasium import spaces
+
+        if isinstance(observation_space, spaces.Dict):
+            n, d = observation_space["objects"].shape
+            return cls(n, d, observation_space["agent"].shape[0], action_space.shape[0], config, **kwargs)
+        return cls(1, int(np.prod(observation_space.shape)), 0, action_space.shape[0], config, **kwargs)

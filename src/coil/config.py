@@ -1,0 +1,95 @@
+"""Every setting of coil's learning core, as frozen dataclasses validated at construction.
+
+Each field carries its help text and allowed range in its metadata, so that the checks here and
+the command line are generated from one description. Defaults follow the paper's "Implementation
+Details" (set attention over objects, SAC) where it gives them, and measured facts where it does not
+(discount 0.95 for 100-step episodes, 128-wide layers: see ../shared/FINDINGS.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+
+def param(default: Any, help: str, low: float | None = None, high: float | None = None, choices=None, integer=False):
+    """A dataclass field with its help text and allowed values (checked by :func:`validate`)."""
+    return field(
+        default=default,
+        metadata={"help": help, "low": low, "high": high, "choices": choices, "integer": integer},
+    )
+
+
+def validate(config) -> None:
+    """Raise ``ValueError`` naming the first field whose value is outside its allowed values."""
+    for f in dataclasses.fields(config):
+        value, meta = getattr(config, f.name), f.metadata
+        name = f"{type(config).__name__}.{f.name}"
+        if meta.get("choices") is not None:
+            if value not in meta["choices"]:
+                raise ValueError(f"{name} must be one of {list(meta['choices'])}, got {value!r}")
+            continue
+        if value is None or (meta.get("low") is None and meta.get("high") is None):
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{name} must be a number, got {value!r}")
+        if meta.get("integer") and not float(value).is_integer():
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        low = -math.inf if meta["low"] is None else meta["low"]
+        high = math.inf if meta["high"] is None else meta["high"]
+        if not (low <= value <= high):
+            raise ValueError(f"{name} must be in [{low}, {high}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """The networks of Figure 2: set attention over objects, or plain MLPs for Box observations."""
+
+    hidden: int = param(128, "width of every hidden layer and of the attention embedding", 8, 4096, integer=True)
+    heads: int = param(4, "attention heads (must divide hidden)", 1, 64, integer=True)
+    attention_layers: int = param(1, "attention blocks of the goal queries over the objects", 1, 8, integer=True)
+    mlp_layers: int = param(2, "hidden layers of each head (and of the plain MLPs)", 1, 8, integer=True)
+
+    def __post_init__(self):
+        validate(self)
+        if self.hidden % self.heads:
+            raise ValueError(f"NetConfig.heads must divide NetConfig.hidden, got hidden={self.hidden}, heads={self.heads}")
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Soft Actor-Critic (Haarnoja et al. 2018) with twin critics and automatic entropy tuning."""
+
+    gamma: float = param(0.95, "discount factor", 0.0, 0.9999)
+    tau: float = param(0.005, "Polyak averaging rate of the target critics", 0.0, 1.0)
+    lr_actor: float = param(3e-4, "learning rate of the actor", 1e-7, 1.0)
+    lr_critic: float = param(3e-4, "learning rate of the critics", 1e-7, 1.0)
+    lr_alpha: float = param(3e-4, "learning rate of the entropy temperature", 1e-7, 1.0)
+    init_alpha: float = param(0.1, "initial entropy temperature", 1e-6, 100.0)
+    target_entropy: float | None = param(None, "entropy target; None means -(action dimensions)", -1000.0, 1000.0)
+    batch_size: int = param(256, "transitions per gradient step", 1, 65536, integer=True)
+    updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
+    warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
+    device: str = param("cpu", "torch device for the networks", choices=("cpu", "cuda"))
+
+    def __post_init__(self):
+        validate(self)
+
+
+@dataclass(frozen=True)
+class BufferConfig:
+    """The replay buffer and the counterfactual intervention on object B."""
+
+    capacity: int = param(1_000_000, "transitions kept (oldest overwritten first)", 1, 10**9, integer=True)
+    intervention: str = param(
+        "buffer",
+        "how a counterfactual o_B is drawn: 'buffer' (a random object row of a random stored transition) "
+        "or 'gaussian' (o_B plus noise)",
+        choices=("buffer", "gaussian"),
+    )
+    noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
+
+    def __post_init__(self):
+        validate(self)

@@ -1,0 +1,209 @@
+"""The networks of COIL (AAAI-24), "Implementation Details" and Figure 2.
+
+Every network reads the factored state through scaled dot-product attention (Vaswani et al. 2017):
+the goal objects A and B are the queries, and all objects and the agent are keys and values under
+shared weights, so the output is invariant to the order of the other N - 2 objects and the same
+weights run on any N. Heads on that encoder give the SAC actor and twin critic, the forward model
+(COIL-Forward, Forward-Curiosity) and the entity-centric successor features (COIL-SF, SID). Plain
+MLP encoders stand in for ordinary Box-observation environments.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from coil.config import NetConfig
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+class Obs(NamedTuple):
+    """A batch of factored observations as tensors."""
+
+    objects: torch.Tensor  # (B, N, D)
+    agent: torch.Tensor  # (B, Da); (B, 0) for plain observations
+    goal: torch.Tensor  # (B, 2) int64: the indices of A and B
+
+
+def mlp(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
+    """``layers`` hidden ReLU layers of width ``hidden``, then a linear output."""
+    mods, d = [], in_dim
+    for _ in range(layers):
+        mods += [nn.Linear(d, hidden), nn.ReLU()]
+        d = hidden
+    mods.append(nn.Linear(d, out_dim))
+    return nn.Sequential(*mods)
+
+
+class AttentionBlock(nn.Module):
+    """Queries attend over keys/values, then a feed-forward layer; residuals and layer norms."""
+
+    def __init__(self, hidden: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.q = nn.Linear(hidden, hidden)
+        self.kv = nn.Linear(hidden, 2 * hidden)  # shared by every object: permutation invariance
+        self.out = nn.Linear(hidden, hidden)
+        self.norm1 = nn.LayerNorm(hidden)
+        self.ff = mlp(hidden, hidden, hidden, 1)
+        self.norm2 = nn.LayerNorm(hidden)
+
+    def forward(self, query: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        b, nq, h = query.shape
+        nk = tokens.shape[1]
+        q = self.q(query).view(b, nq, self.heads, h // self.heads).transpose(1, 2)  # (B, heads, nq, h/heads)
+        k, v = self.kv(tokens).view(b, nk, 2, self.heads, h // self.heads).permute(2, 0, 3, 1, 4)  # 2x (B, heads, nk, h/heads)
+        attn_mask = None if mask is None else mask[:, None, None, :]  # (B, 1, 1, nk) True = attend
+        a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)  # (B, heads, nq, h/heads)
+        a = self.out(a.transpose(1, 2).reshape(b, nq, h))  # (B, nq, H)
+        x = self.norm1(query + a)
+        return self.norm2(x + self.ff(x))
+
+
+class SetEncoder(nn.Module):
+    """Figure 2's encoder: o_A and o_B (with role embeddings) query every object and the agent.
+
+    ``extra_dim`` inputs (e.g. the action, for critics and models) join the agent's token, so the
+    attention can relate the action to the objects. Output: (B, 2 * hidden), A's then B's.
+    """
+
+    def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
+        super().__init__()
+        h = config.hidden
+        self.embed_object = mlp(object_dim, h, h, 1)
+        self.embed_agent = mlp(agent_dim + extra_dim, h, h, 1)
+        self.role = nn.Parameter(0.1 * torch.randn(3, h))  # A, B, any other object
+        self.blocks = nn.ModuleList(AttentionBlock(h, config.heads) for _ in range(config.attention_layers))
+        self.out_dim = 2 * h
+
+    def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+        objects, agent, goal = obs
+        b, n, _ = objects.shape
+        tokens = self.embed_object(objects)  # (B, N, H)
+        role = torch.full((b, n), 2, dtype=torch.long, device=objects.device)  # (B, N)
+        rows = torch.arange(b, device=objects.device)
+        role[rows, goal[:, 0]] = 0
+        role[rows, goal[:, 1]] = 1
+        tokens = tokens + self.role[role]  # (B, N, H)
+        agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)  # (B, Da + E)
+        agent_token = self.embed_agent(agent_in).unsqueeze(1)  # (B, 1, H)
+        keys = torch.cat([tokens, agent_token], dim=1)  # (B, N + 1, H)
+        if mask is not None:
+            mask = torch.cat([mask, torch.ones(b, 1, dtype=torch.bool, device=mask.device)], dim=1)  # (B, N + 1)
+        query = torch.stack([tokens[rows, goal[:, 0]], tokens[rows, goal[:, 1]]], dim=1)  # (B, 2, H)
+        for block in self.blocks:
+            query = block(query, keys, mask)  # (B, 2, H)
+        return query.flatten(1)  # (B, 2H)
+
+
+class FlatEncoder(nn.Module):
+    """For plain Box observations (stored as one 'object'): the inputs, concatenated."""
+
+    def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, num_objects: int = 1):
+        super().__init__()
+        self.out_dim = num_objects * object_dim + agent_dim + extra_dim
+
+    def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+        parts = [obs.objects.flatten(1), obs.agent] + ([] if extra is None else [extra])
+        return torch.cat(parts, dim=-1)  # (B, N*D + Da + E)
+
+
+def make_encoder(kind: str, dims: tuple[int, int, int], extra_dim: int, config: NetConfig) -> nn.Module:
+    """``kind`` 'set' (object observations) or 'mlp' (plain ones); dims = (N, D, Da)."""
+    n, d, da = dims
+    if kind == "set":
+        return SetEncoder(d, da, extra_dim, config)
+    if kind == "mlp":
+        return FlatEncoder(d, da, extra_dim, n)
+    raise ValueError(f"encoder kind must be 'set' or 'mlp', got {kind!r}")
+
+
+def squashed_gaussian_log_prob(u: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """log pi(tanh(u)) for u ~ N(mu, std): the Gaussian's log-density minus log|d tanh/du|
+    (SAC, Haarnoja et al. 2018, appendix C), in the overflow-free form of Spinning Up."""
+    gaussian = (-0.5 * ((u - mu) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)  # (B,)
+    correction = (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)  # (B,) log(1 - tanh(u)^2)
+    return gaussian - correction
+
+
+class Actor(nn.Module):
+    """The SAC policy pi(a | s, g): a tanh-squashed Gaussian over actions in [-1, 1]."""
+
+    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
+        super().__init__()
+        self.encoder = encoder
+        self.head = mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
+
+    def distribution(self, obs: Obs) -> tuple[torch.Tensor, torch.Tensor]:
+        mu, log_std = self.head(self.encoder(obs)).chunk(2, dim=-1)  # (B, A) each
+        return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def forward(self, obs: Obs, deterministic: bool = False, generator: torch.Generator | None = None):
+        """An action in [-1, 1] and its log-probability (None when deterministic)."""
+        mu, log_std = self.distribution(obs)
+        if deterministic:
+            return torch.tanh(mu), None
+        eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
+        u = mu + log_std.exp() * eps  # reparameterised sample
+        return torch.tanh(u), squashed_gaussian_log_prob(u, mu, log_std)
+
+
+class QNet(nn.Module):
+    """Q(s, a, g): the action enters the encoder (the agent's token) and the head."""
+
+    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
+        super().__init__()
+        self.encoder = encoder
+        self.head = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+
+    def forward(self, obs: Obs, action: torch.Tensor) -> torch.Tensor:
+        features = self.encoder(obs, action)  # (B, F)
+        return self.head(torch.cat([features, action], dim=-1)).squeeze(-1)  # (B,)
+
+
+class TwinCritic(nn.Module):
+    """Two independent Q-networks (clipped double Q, Fujimoto et al. 2018)."""
+
+    def __init__(self, make: callable, action_dim: int, config: NetConfig):
+        super().__init__()
+        self.q1 = QNet(make(action_dim), action_dim, config)
+        self.q2 = QNet(make(action_dim), action_dim, config)
+
+    def forward(self, obs: Obs, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q1(obs, action), self.q2(obs, action)
+
+
+class ForwardModel(nn.Module):
+    """f(s, a, g) -> o_A': object A's next state, predicted as o_A plus a learned change.
+
+    COIL-Forward (eq. 1) evaluates it with o_B replaced by a counterfactual; Forward-Curiosity
+    uses its prediction error."""
+
+    def __init__(self, encoder: nn.Module, action_dim: int, object_dim: int, config: NetConfig):
+        super().__init__()
+        self.encoder = encoder
+        self.head = mlp(encoder.out_dim + action_dim, config.hidden, object_dim, config.mlp_layers)
+
+    def forward(self, obs: Obs, action: torch.Tensor) -> torch.Tensor:
+        rows = torch.arange(obs.objects.shape[0], device=obs.objects.device)
+        o_a = obs.objects[rows, obs.goal[:, 0]]  # (B, D)
+        features = self.encoder(obs, action)  # (B, F)
+        return o_a + self.head(torch.cat([features, action], dim=-1))  # (B, D)
+
+
+class SuccessorFeatures(nn.Module):
+    """Psi_A(s, a, g) in R^d, the entity-centric successor features of eqs. 3-4 (COIL-SF, SID)."""
+
+    def __init__(self, encoder: nn.Module, action_dim: int, sf_dim: int, config: NetConfig):
+        super().__init__()
+        self.encoder = encoder
+        self.head = mlp(encoder.out_dim + action_dim, config.hidden, sf_dim, config.mlp_layers)
+
+    def forward(self, obs: Obs, action: torch.Tensor) -> torch.Tensor:
+        features = self.encoder(obs, action)  # (B, F)
+        return self.head(torch.cat([features, action], dim=-1))  # (B, d)

@@ -1,0 +1,199 @@
+"""Goal-conditioned Soft Actor-Critic (Haarnoja et al. 2018), the RL algorithm under COIL (AAAI-24,
+"Implementation Details": "for RL algorithm, we use SAC").
+
+Twin critics with Polyak-averaged targets, automatic entropy tuning (target entropy -|A|). The
+reward it optimises is not its business: ``update`` takes a function of the sampled batch (the
+env's reward, or an intrinsic reward computed at update time).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Callable
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from coil.buffer import Batch, factored
+from coil.config import NetConfig, SACConfig
+from coil.nets import Actor, Obs, TwinCritic, make_encoder
+
+RewardFn = Callable[[Batch], torch.Tensor]
+
+
+def observation_dims(observation_space) -> tuple[str, tuple[int, int, int]]:
+    """The encoder kind and (N, D, Da) for an env's observation space."""
+    if isinstance(observation_space, spaces.Dict):
+        n, d = observation_space["objects"].shape
+        return "set", (n, d, observation_space["agent"].shape[0])
+    if isinstance(observation_space, spaces.Box):
+        return "mlp", (1, int(np.prod(observation_space.shape)), 0)
+    raise ValueError(f"coil's SAC takes coil Dict observations or a Box, got {observation_space}")
+
+
+def batch_obs(batch: Batch) -> Obs:
+    return Obs(batch.objects, batch.agent, batch.goal)
+
+
+def batch_next_obs(batch: Batch) -> Obs:
+    return Obs(batch.next_objects, batch.next_agent, batch.goal)
+
+
+def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: float) -> None:
+    """target <- (1 - tau) * target + tau * params, for all tensors at once."""
+    with torch.no_grad():
+        torch._foreach_lerp_(target_params, params, tau)
+
+
+def compute_loss_q(critic, critic_target, actor, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma: float, generator=None):
+    """Soft Bellman error of both critics against the clipped double-Q target."""
+    with torch.no_grad():
+        next_obs = batch_next_obs(batch)
+        a_next, logp_next = actor(next_obs, generator=generator)  # (B, A), (B,)
+        q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
+        target = reward + gamma * (1.0 - batch.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
+    q1, q2 = critic(batch_obs(batch), batch.action)
+    loss = 0.5 * ((q1 - target) ** 2).mean() + 0.5 * ((q2 - target) ** 2).mean()
+    return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
+
+
+def compute_loss_pi(actor, critic, obs: Obs, alpha: torch.Tensor, generator=None):
+    """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised)."""
+    action, logp = actor(obs, generator=generator)
+    q1, q2 = critic(obs, action)
+    return (alpha * logp - torch.min(q1, q2)).mean(), logp.detach()
+
+
+def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entropy: float) -> torch.Tensor:
+    """Temperature loss: alpha rises while the policy's entropy is below the target."""
+    return -(log_alpha * (logp + target_entropy)).mean()
+
+
+def _adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):  # fused kernels missing for this device or build
+        return torch.optim.Adam(params, lr=lr)
+
+
+class SAC:
+    """The agent: networks, optimisers and the update. ``act`` takes env observations."""
+
+    def __init__(self, observation_space, action_space: spaces.Box, config: SACConfig = SACConfig(), net: NetConfig = NetConfig(), seed: int = 0):
+        if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
+            raise ValueError(f"SAC needs a 1-D Box action space, got {action_space}")
+        self.config, self.net_config = config, net
+        self.device = torch.device(config.device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError("SACConfig.device is 'cuda' but torch sees no CUDA device")
+        torch.manual_seed(seed)
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(seed)
+        self.kind, self.dims = observation_dims(observation_space)
+        self.action_dim = a = action_space.shape[0]
+        low, high = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
+        self.action_scale = torch.as_tensor((high - low) / 2, device=self.device)
+        self.action_bias = torch.as_tensor((high + low) / 2, device=self.device)
+
+        def encoder(extra_dim: int = 0):
+            return make_encoder(self.kind, self.dims, extra_dim, net)
+
+        self.actor = Actor(encoder(), a, net).to(self.device)
+        self.critic = TwinCritic(encoder, a, net).to(self.device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = torch.tensor(math.log(config.init_alpha), device=self.device, requires_grad=True)
+        self.target_entropy = -float(a) if config.target_entropy is None else float(config.target_entropy)
+        self.actor_params = list(self.actor.parameters())
+        self.critic_params = list(self.critic.parameters())
+        self.target_params = list(self.critic_target.parameters())
+        self.actor_opt = _adam(self.actor_params, config.lr_actor, self.device)
+        self.critic_opt = _adam(self.critic_params, config.lr_critic, self.device)
+        self.alpha_opt = _adam([self.log_alpha], config.lr_alpha, self.device)
+        self.updates = 0
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.detach().exp()
+
+    def obs_to_tensors(self, obs) -> Obs:
+        """One env observation (a coil Dict, or a plain array) as a batch of one."""
+        obs, dev = factored(obs), self.device
+        return Obs(
+            torch.as_tensor(obs["objects"], dtype=torch.float32, device=dev).unsqueeze(0),
+            torch.as_tensor(obs["agent"], dtype=torch.float32, device=dev).unsqueeze(0),
+            torch.as_tensor(np.asarray(obs["goal"], dtype=np.int64), device=dev).unsqueeze(0),
+        )
+
+    @torch.no_grad()
+    def act(self, obs, deterministic: bool = False) -> np.ndarray:
+        """An action for one env observation, in the env's action units."""
+        action, _ = self.actor(self.obs_to_tensors(obs), deterministic=deterministic, generator=self.generator)
+        return (action[0] * self.action_scale + self.action_bias).cpu().numpy()
+
+    def to_unit_action(self, env_action: torch.Tensor) -> torch.Tensor:
+        """Env units to the policy's [-1, 1] (for actions stored in the buffer)."""
+        return (env_action - self.action_bias) / self.action_scale
+
+    def update(self, batch: Batch, reward_fn: RewardFn | None = None) -> dict[str, float]:
+        """One gradient step of critics, actor and temperature on ``batch``.
+
+        ``reward_fn(batch)`` gives the (B,) reward to optimise; by default the env's ``batch.reward``.
+        Batch actions are in env units; the networks see them rescaled to [-1, 1].
+        """
+        reward = batch.reward if reward_fn is None else reward_fn(batch)
+        batch = batch._replace(action=self.to_unit_action(batch.action))
+        alpha = self.alpha
+
+        loss_q, info = compute_loss_q(self.critic, self.critic_target, self.actor, batch, reward, alpha, self.config.gamma, self.generator)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_q.backward()
+        self.critic_opt.step()
+
+        loss_pi, logp = compute_loss_pi(self.actor, self.critic, batch_obs(batch), alpha, self.generator)
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
+        self.actor_opt.step()
+
+        loss_alpha = compute_loss_alpha(self.log_alpha, logp, self.target_entropy)
+        self.alpha_opt.zero_grad(set_to_none=True)
+        loss_alpha.backward()
+        self.alpha_opt.step()
+
+        polyak_update(self.critic_params, self.target_params, self.config.tau)
+        self.updates += 1
+        return {
+            "loss_q": loss_q.detach(),
+            "loss_pi": loss_pi.detach(),
+            "alpha": alpha,
+            "entropy": -logp.mean(),
+            "reward": reward.detach().mean(),
+            **info,
+        }
+
+    def state_dict(self) -> dict:
+        """Networks, optimisers, temperature and the update counter (for checkpoints)."""
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "updates": self.updates,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.updates = int(state["updates"])
+        self.generator.set_state(state["generator"])

@@ -1,0 +1,108 @@
+"""The replay buffer: ring order, dtypes and shapes, counterfactual samples, memory."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import coil  # noqa: F401
+from coil.buffer import Batch, ReplayBuffer
+from coil.config import BufferConfig
+
+
+def fake_obs(t: int, n: int = 3, d: int = 4, da: int = 2) -> dict:
+    """An observation whose every value encodes the step t, so rows can be traced."""
+    objects = np.arange(n * d, dtype=np.float32).reshape(n, d) + 1000 * t
+    return {"objects": objects, "agent": np.full(da, t, np.float32), "goal": np.array([t % n, (t + 1) % n])}
+
+
+def filled(capacity: int, steps: int, **config) -> ReplayBuffer:
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity, **config), extras={"labels": ((7,), np.bool_)})
+    for t in range(steps):
+        buf.add(fake_obs(t), np.array([t, -t], np.float32), float(t), fake_obs(t + 1), t % 10 == 9, {"labels": np.arange(7) == t % 7})
+    return buf
+
+
+def test_ring_buffer_overwrites_the_oldest_first():
+    buf = filled(capacity=5, steps=12)
+    assert len(buf) == 5 and buf.pos == 12 % 5
+    assert sorted(buf.reward.tolist()) == [7.0, 8.0, 9.0, 10.0, 11.0]
+    for i in range(5):
+        t = int(buf.reward[i])
+        np.testing.assert_array_equal(buf.objects[i], fake_obs(t)["objects"])
+        np.testing.assert_array_equal(buf.next_objects[i], fake_obs(t + 1)["objects"])
+        np.testing.assert_array_equal(buf.action[i], [t, -t])
+        assert buf.done[i] == float(t % 10 == 9)
+        np.testing.assert_array_equal(buf.extras["labels"][i], np.arange(7) == t % 7)
+
+
+def test_batches_are_named_tensors_of_the_right_shapes_and_types():
+    buf = filled(capacity=50, steps=30)
+    batch = buf.sample(16, np.random.default_rng(0))
+    assert isinstance(batch, Batch)
+    assert batch.objects.shape == (16, 3, 4) and batch.objects.dtype == torch.float32
+    assert batch.next_objects.shape == (16, 3, 4)
+    assert batch.agent.shape == (16, 2) and batch.goal.shape == (16, 2) and batch.goal.dtype == torch.int64
+    assert batch.action.shape == (16, 2) and batch.reward.shape == (16,) and batch.done.shape == (16,)
+    assert batch.extras["labels"].shape == (16, 7) and batch.extras["labels"].dtype == torch.bool
+    # rows stay consistent: reward t goes with objects of step t and next objects of step t + 1
+    t = batch.reward.long()
+    torch.testing.assert_close(batch.objects[:, 0, 0], (1000 * t).float())
+    torch.testing.assert_close(batch.next_objects[:, 0, 0], (1000 * (t + 1)).float())
+
+
+def test_counterfactual_states_come_from_stored_object_rows_only():
+    buf = filled(capacity=8, steps=20)  # only steps 12..19 remain
+    stored = {tuple(row) for row in buf.objects[: len(buf)].reshape(-1, 4).tolist()}
+    o_b = torch.zeros(64, 4)
+    cf = buf.counterfactual(o_b, k=5, rng=np.random.default_rng(1))
+    assert cf.shape == (64, 5, 4)
+    rows = {tuple(r) for r in cf.reshape(-1, 4).tolist()}
+    assert rows <= stored
+    assert len(rows) > 10  # and they are spread over many of them
+
+
+def test_gaussian_intervention_perturbs_o_b():
+    buf = filled(capacity=8, steps=8, intervention="gaussian", noise_std=0.5)
+    o_b = torch.arange(40, dtype=torch.float32).reshape(10, 4)
+    cf = buf.counterfactual(o_b, k=200, rng=np.random.default_rng(0))
+    assert cf.shape == (10, 200, 4)
+    noise = cf - o_b[:, None]
+    assert abs(noise.mean().item()) < 0.02 and noise.std().item() == pytest.approx(0.5, rel=0.05)
+
+
+def test_sampling_an_empty_buffer_is_an_error():
+    buf = ReplayBuffer(2, 3, 1, 1, BufferConfig(capacity=4))
+    with pytest.raises(ValueError, match="empty"):
+        buf.sample(2, np.random.default_rng(0))
+
+
+def test_a_million_magnetic_blocks_transitions_fit_well_under_a_gibibyte():
+    env = gym.make("coil/MagneticBlocks-v0", num_objects=4)
+    buf = ReplayBuffer.for_spaces(
+        env.observation_space, env.action_space, BufferConfig(capacity=1_000_000), extras={"labels": ((7,), np.bool_)}
+    )
+    assert buf.objects.dtype == np.float32
+    assert buf.nbytes < 0.5 * 2**30
+
+
+def test_plain_box_observations_are_stored_as_one_object():
+    env = gym.make("Pendulum-v1")
+    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=10))
+    obs, _ = env.reset(seed=0)
+    nxt, r, te, tr, _ = env.step(env.action_space.sample())
+    buf.add(obs, np.array([0.5], np.float32), r, nxt, te)
+    batch = buf.sample(3, np.random.default_rng(0))
+    assert batch.objects.shape == (3, 1, 3) and batch.agent.shape == (3, 0)
+    torch.testing.assert_close(batch.objects[0, 0], torch.as_tensor(obs, dtype=torch.float32))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"capacity": 0}, "capacity"), ({"intervention": "swap"}, "intervention"), ({"noise_std": -1.0}, "noise_std")],
+)
+def test_buffer_config_is_validated(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        BufferConfig(**kwargs)

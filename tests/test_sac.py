@@ -1,0 +1,147 @@
+"""Goal-conditioned SAC: reproducibility, the losses against closed forms, checkpoints, configs."""
+
+from __future__ import annotations
+
+import io
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import coil  # noqa: F401
+from coil.buffer import ReplayBuffer
+from coil.config import BufferConfig, NetConfig, SACConfig
+from coil.sac import SAC, polyak_update
+
+SMALL = NetConfig(hidden=32, heads=2, mlp_layers=2)
+
+
+def collect(env_id: str, steps: int, seed: int = 0, **kwargs) -> tuple[gym.Env, ReplayBuffer]:
+    env = gym.make(env_id, **kwargs)
+    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=10_000))
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    for _ in range(steps):
+        a = env.action_space.sample()
+        nxt, r, te, tr, _ = env.step(a)
+        buf.add(obs, a, r, nxt, te)
+        obs = env.reset()[0] if te or tr else nxt
+    return env, buf
+
+
+def params(agent: SAC) -> torch.Tensor:
+    return torch.cat([p.detach().flatten() for p in agent.actor_params + agent.critic_params])
+
+
+@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "Pendulum-v1"])
+def test_seeded_training_is_reproducible_on_the_cpu(env_id):
+    env, buf = collect(env_id, 300)
+    runs = []
+    for seed in (0, 0, 1):
+        agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=seed)
+        rng = np.random.default_rng(seed)
+        for _ in range(20):
+            agent.update(buf.sample(32, rng))
+        runs.append(params(agent))
+    torch.testing.assert_close(runs[0], runs[1], rtol=0, atol=0)
+    assert not torch.equal(runs[0], runs[2])
+
+
+def test_critic_learns_a_known_reward_with_no_bootstrapping():
+    """With gamma = 0 the soft Q target is just the reward: here a known function of the action."""
+    env, buf = collect("coil/StackingBox-v0", 2000, num_objects=3)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(gamma=0.0, batch_size=128, lr_critic=1e-3), SMALL, seed=0)
+    rng = np.random.default_rng(0)
+
+    def reward_fn(batch):
+        return batch.action[:, 0] - 0.5 * batch.action[:, 1] ** 2  # in env units
+
+    for _ in range(600):
+        agent.update(buf.sample(128, rng), reward_fn)
+    batch = buf.sample(512, rng)
+    unit = batch._replace(action=agent.to_unit_action(batch.action))
+    with torch.no_grad():
+        q1, q2 = agent.critic((unit.objects, unit.agent, unit.goal), unit.action)
+    target = reward_fn(batch)
+    assert torch.mean((q1 - target) ** 2) < 0.02 * target.var()
+    assert torch.mean((q2 - target) ** 2) < 0.02 * target.var()
+
+
+def test_entropy_temperature_falls_while_the_policy_is_too_random():
+    env, buf = collect("Pendulum-v1", 500)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(init_alpha=1.0, lr_alpha=1e-2, target_entropy=-5.0), SMALL, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        info = agent.update(buf.sample(64, rng))
+    assert info["entropy"] > -5.0 and agent.alpha < 0.8
+
+
+def test_polyak_update_is_the_textbook_average():
+    params_ = [torch.randn(3, 4), torch.randn(5)]
+    targets = [torch.randn(3, 4), torch.randn(5)]
+    expected = [0.9 * t + 0.1 * p for p, t in zip(params_, targets)]
+    polyak_update(params_, targets, 0.1)
+    for t, e in zip(targets, expected):
+        torch.testing.assert_close(t, e)
+
+
+def test_actions_respect_the_env_bounds():
+    env = gym.make("Pendulum-v1")
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), SMALL, seed=0)
+    obs, _ = env.reset(seed=0)
+    actions = np.array([agent.act(obs) for _ in range(200)])
+    assert actions.shape == (200, 1) and np.all(np.abs(actions) <= 2.0) and actions.std() > 0.3
+    assert np.abs(actions).max() > 1.0  # rescaled from [-1, 1] to [-2, 2]
+    np.testing.assert_array_equal(agent.act(obs, deterministic=True), agent.act(obs, deterministic=True))
+
+
+def test_state_dict_round_trip_continues_identically():
+    env, buf = collect("coil/StackingBox-v0", 300)
+    a = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a.update(buf.sample(32, rng))
+    b = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=7)
+    saved = io.BytesIO()
+    torch.save(a.state_dict(), saved)  # through a file, as a checkpoint goes
+    saved.seek(0)
+    b.load_state_dict(torch.load(saved, weights_only=True))
+    batch = buf.sample(32, rng)
+    a.update(batch)
+    b.update(batch)
+    torch.testing.assert_close(params(a), params(b), rtol=0, atol=0)
+    obs, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(a.act(obs), b.act(obs))
+
+
+def test_sac_runs_on_magnetic_blocks_observations():
+    env, buf = collect("coil/MagneticBlocks-v0", 200)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16), SMALL, seed=0)
+    info = agent.update(buf.sample(16, np.random.default_rng(0)))
+    assert all(torch.isfinite(torch.as_tensor(v)) for v in info.values())
+    assert agent.act(env.reset(seed=0)[0]).shape == (4,)
+
+
+def test_cuda_requested_without_a_gpu_is_a_clear_error():
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    env = gym.make("Pendulum-v1")
+    with pytest.raises(ValueError, match="cuda"):
+        SAC(env.observation_space, env.action_space, SACConfig(device="cuda"))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"gamma": 1.5}, "gamma"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"tau": -0.1}, "tau"),
+        ({"device": "tpu"}, "device"),
+        ({"warmup_steps": 1.5}, "warmup_steps"),
+        ({"lr_actor": "fast"}, "lr_actor"),
+    ],
+)
+def test_sac_config_is_validated(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SACConfig(**kwargs)
