@@ -2,8 +2,9 @@
 
 Each field carries its help text and allowed range in its metadata, so that the checks here and
 the command line are generated from one description. Defaults follow the paper's "Implementation
-Details" (set attention over objects, SAC) where it gives them, and measured facts where it does not
-(discount 0.95 for 100-step episodes, 128-wide layers: see ../shared/FINDINGS.md).
+Details" (set attention over objects, SAC) where it gives them, and measured facts where it does not:
+discount 0.95 for 100-step episodes, and 64-wide layers, because on a 2-core CPU the width sets the
+training speed (benchmarks/train_speed.py) and the objects' states have fewer than 10 numbers.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def validate(config) -> None:
 class NetConfig:
     """The networks of Figure 2: set attention over objects, or plain MLPs for Box observations."""
 
-    hidden: int = param(128, "width of every hidden layer and of the attention embedding", 8, 4096, integer=True)
+    hidden: int = param(64, "width of every hidden layer and of the attention embedding", 8, 4096, integer=True)
     heads: int = param(4, "attention heads (must divide hidden)", 1, 64, integer=True)
     attention_layers: int = param(1, "attention blocks of the goal queries over the objects", 1, 8, integer=True)
     mlp_layers: int = param(2, "hidden layers of each head (and of the plain MLPs)", 1, 8, integer=True)

@@ -55,13 +55,17 @@ class AttentionBlock(nn.Module):
 
     def forward(self, query: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         b, nq, h = query.shape
-        nk = tokens.shape[1]
-        q = self.q(query).view(b, nq, self.heads, h // self.heads).transpose(1, 2)  # (B, heads, nq, h/heads)
-        k, v = self.kv(tokens).view(b, nk, 2, self.heads, h // self.heads).permute(2, 0, 3, 1, 4)  # 2x (B, heads, nk, h/heads)
-        attn_mask = None if mask is None else mask[:, None, None, :]  # (B, 1, 1, nk) True = attend
-        a = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)  # (B, heads, nq, h/heads)
-        a = self.out(a.transpose(1, 2).reshape(b, nq, h))  # (B, nq, H)
-        x = self.norm1(query + a)
+        nk, dh = tokens.shape[1], h // self.heads
+        q = self.q(query).view(b, nq, self.heads, dh)  # (B, nq, heads, dh)
+        k, v = self.kv(tokens).view(b, nk, 2, self.heads, dh).unbind(2)  # 2x (B, nk, heads, dh)
+        # scaled dot-product attention, written out with broadcasting: with 2 queries and a
+        # handful of keys this beats batched matrix products and the fused kernels on the CPU
+        scores = (q.unsqueeze(2) * k.unsqueeze(1)).sum(-1) / math.sqrt(dh)  # (B, nq, nk, heads)
+        if mask is not None:
+            scores = scores.masked_fill(~mask[:, None, :, None], float("-inf"))
+        weights = scores.softmax(dim=2)  # (B, nq, nk, heads)
+        a = (weights.unsqueeze(-1) * v.unsqueeze(1)).sum(2).reshape(b, nq, h)  # (B, nq, H)
+        x = self.norm1(query + self.out(a))
         return self.norm2(x + self.ff(x))
 
 
@@ -75,8 +79,10 @@ class SetEncoder(nn.Module):
     def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
         h = config.hidden
-        self.embed_object = mlp(object_dim, h, h, 1)
-        self.embed_agent = mlp(agent_dim + extra_dim, h, h, 1)
+        # one layer each: the attention's own projections follow, so a second linear layer here
+        # would only be composed with them
+        self.embed_object = nn.Sequential(nn.Linear(object_dim, h), nn.ReLU())
+        self.embed_agent = nn.Sequential(nn.Linear(agent_dim + extra_dim, h), nn.ReLU())
         self.role = nn.Parameter(0.1 * torch.randn(3, h))  # A, B, any other object
         self.blocks = nn.ModuleList(AttentionBlock(h, config.heads) for _ in range(config.attention_layers))
         self.out_dim = 2 * h
@@ -84,18 +90,17 @@ class SetEncoder(nn.Module):
     def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         objects, agent, goal = obs
         b, n, _ = objects.shape
-        tokens = self.embed_object(objects)  # (B, N, H)
-        role = torch.full((b, n), 2, dtype=torch.long, device=objects.device)  # (B, N)
-        rows = torch.arange(b, device=objects.device)
-        role[rows, goal[:, 0]] = 0
-        role[rows, goal[:, 1]] = 1
-        tokens = tokens + self.role[role]  # (B, N, H)
+        h = self.role.shape[1]
+        onehot = F.one_hot(goal, n).to(objects.dtype)  # (B, 2, N): which object is A, which is B
+        other = 1.0 - onehot.sum(1, keepdim=True).transpose(1, 2)  # (B, N, 1)
+        role = onehot.transpose(1, 2) @ self.role[:2] + other * self.role[2]  # (B, N, H)
+        tokens = self.embed_object(objects) + role  # (B, N, H)
         agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)  # (B, Da + E)
         agent_token = self.embed_agent(agent_in).unsqueeze(1)  # (B, 1, H)
         keys = torch.cat([tokens, agent_token], dim=1)  # (B, N + 1, H)
         if mask is not None:
             mask = torch.cat([mask, torch.ones(b, 1, dtype=torch.bool, device=mask.device)], dim=1)  # (B, N + 1)
-        query = torch.stack([tokens[rows, goal[:, 0]], tokens[rows, goal[:, 1]]], dim=1)  # (B, 2, H)
+        query = tokens.gather(1, goal.unsqueeze(-1).expand(b, 2, h))  # (B, 2, H): A's and B's tokens
         for block in self.blocks:
             query = block(query, keys, mask)  # (B, 2, H)
         return query.flatten(1)  # (B, 2H)
@@ -132,20 +137,20 @@ def squashed_gaussian_log_prob(u: torch.Tensor, mu: torch.Tensor, log_std: torch
 
 
 class Actor(nn.Module):
-    """The SAC policy pi(a | s, g): a tanh-squashed Gaussian over actions in [-1, 1]."""
+    """The SAC policy pi(a | s, g): a tanh-squashed Gaussian over actions in [-1, 1], on top of a
+    state encoding (in coil's SAC, the critic's encoder's, detached: see ``coil.sac``)."""
 
-    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
+    def __init__(self, in_dim: int, action_dim: int, config: NetConfig):
         super().__init__()
-        self.encoder = encoder
-        self.head = mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
+        self.head = mlp(in_dim, config.hidden, 2 * action_dim, config.mlp_layers)
 
-    def distribution(self, obs: Obs) -> tuple[torch.Tensor, torch.Tensor]:
-        mu, log_std = self.head(self.encoder(obs)).chunk(2, dim=-1)  # (B, A) each
+    def distribution(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mu, log_std = self.head(features).chunk(2, dim=-1)  # (B, A) each
         return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
-    def forward(self, obs: Obs, deterministic: bool = False, generator: torch.Generator | None = None):
+    def forward(self, features: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None):
         """An action in [-1, 1] and its log-probability (None when deterministic)."""
-        mu, log_std = self.distribution(obs)
+        mu, log_std = self.distribution(features)
         if deterministic:
             return torch.tanh(mu), None
         eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
@@ -153,29 +158,23 @@ class Actor(nn.Module):
         return torch.tanh(u), squashed_gaussian_log_prob(u, mu, log_std)
 
 
-class QNet(nn.Module):
-    """Q(s, a, g): the action enters the encoder (the agent's token) and the head."""
+class TwinCritic(nn.Module):
+    """Q1(s, a, g), Q2(s, a, g) (clipped double Q, Fujimoto et al. 2018): two heads on one state
+    encoder, as in SAC-AE and DrQ (Yarats et al. 2021). The action joins the heads only, so the
+    encoding of a state can be computed once and reused for any action (see ``heads``)."""
 
     def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
         super().__init__()
         self.encoder = encoder
-        self.head = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+        self.q1 = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+        self.q2 = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
 
-    def forward(self, obs: Obs, action: torch.Tensor) -> torch.Tensor:
-        features = self.encoder(obs, action)  # (B, F)
-        return self.head(torch.cat([features, action], dim=-1)).squeeze(-1)  # (B,)
-
-
-class TwinCritic(nn.Module):
-    """Two independent Q-networks (clipped double Q, Fujimoto et al. 2018)."""
-
-    def __init__(self, make: callable, action_dim: int, config: NetConfig):
-        super().__init__()
-        self.q1 = QNet(make(action_dim), action_dim, config)
-        self.q2 = QNet(make(action_dim), action_dim, config)
+    def heads(self, features: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.cat([features, action], dim=-1)  # (B, F + A)
+        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)  # (B,) each
 
     def forward(self, obs: Obs, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.q1(obs, action), self.q2(obs, action)
+        return self.heads(self.encoder(obs), action)
 
 
 class ForwardModel(nn.Module):

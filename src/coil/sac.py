@@ -2,8 +2,11 @@
 "Implementation Details": "for RL algorithm, we use SAC").
 
 Twin critics with Polyak-averaged targets, automatic entropy tuning (target entropy -|A|). The
-reward it optimises is not its business: ``update`` takes a function of the sampled batch (the
-env's reward, or an intrinsic reward computed at update time).
+critics' set-attention encoder is shared with the actor, which reads its output detached, as in
+SAC-AE and DrQ (Yarats et al. 2021): the encoder learns from the critic loss only, and each update
+encodes a state once instead of once per network. The reward it optimises is not SAC's business:
+``update`` takes a function of the sampled batch (the env's reward, or an intrinsic reward
+computed at update time).
 """
 
 from __future__ import annotations
@@ -48,21 +51,24 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
 
 
 def compute_loss_q(critic, critic_target, actor, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma: float, generator=None):
-    """Soft Bellman error of both critics against the clipped double-Q target."""
+    """Soft Bellman error of both critics against the clipped double-Q target.
+
+    Returns the loss, the (detached) state features the critic computed, and diagnostics."""
     with torch.no_grad():
         next_obs = batch_next_obs(batch)
-        a_next, logp_next = actor(next_obs, generator=generator)  # (B, A), (B,)
+        a_next, logp_next = actor(critic.encoder(next_obs), generator=generator)  # (B, A), (B,)
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
         target = reward + gamma * (1.0 - batch.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
-    q1, q2 = critic(batch_obs(batch), batch.action)
+    features = critic.encoder(batch_obs(batch))  # (B, F)
+    q1, q2 = critic.heads(features, batch.action)
     loss = 0.5 * ((q1 - target) ** 2).mean() + 0.5 * ((q2 - target) ** 2).mean()
-    return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
+    return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
 
 
-def compute_loss_pi(actor, critic, obs: Obs, alpha: torch.Tensor, generator=None):
-    """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised)."""
-    action, logp = actor(obs, generator=generator)
-    q1, q2 = critic(obs, action)
+def compute_loss_pi(actor, critic, features: torch.Tensor, alpha: torch.Tensor, generator=None):
+    """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised), on detached state features."""
+    action, logp = actor(features, generator=generator)
+    q1, q2 = critic.heads(features, action)
     return (alpha * logp - torch.min(q1, q2)).mean(), logp.detach()
 
 
@@ -100,8 +106,8 @@ class SAC:
         def encoder(extra_dim: int = 0):
             return make_encoder(self.kind, self.dims, extra_dim, net)
 
-        self.actor = Actor(encoder(), a, net).to(self.device)
-        self.critic = TwinCritic(encoder, a, net).to(self.device)
+        self.critic = TwinCritic(encoder(), a, net).to(self.device)
+        self.actor = Actor(self.critic.encoder.out_dim, a, net).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -float(a) if config.target_entropy is None else float(config.target_entropy)
@@ -129,7 +135,8 @@ class SAC:
     @torch.no_grad()
     def act(self, obs, deterministic: bool = False) -> np.ndarray:
         """An action for one env observation, in the env's action units."""
-        action, _ = self.actor(self.obs_to_tensors(obs), deterministic=deterministic, generator=self.generator)
+        features = self.critic.encoder(self.obs_to_tensors(obs))
+        action, _ = self.actor(features, deterministic=deterministic, generator=self.generator)
         return (action[0] * self.action_scale + self.action_bias).cpu().numpy()
 
     def to_unit_action(self, env_action: torch.Tensor) -> torch.Tensor:
@@ -146,12 +153,14 @@ class SAC:
         batch = batch._replace(action=self.to_unit_action(batch.action))
         alpha = self.alpha
 
-        loss_q, info = compute_loss_q(self.critic, self.critic_target, self.actor, batch, reward, alpha, self.config.gamma, self.generator)
+        loss_q, features, info = compute_loss_q(
+            self.critic, self.critic_target, self.actor, batch, reward, alpha, self.config.gamma, self.generator
+        )
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()
         self.critic_opt.step()
 
-        loss_pi, logp = compute_loss_pi(self.actor, self.critic, batch_obs(batch), alpha, self.generator)
+        loss_pi, logp = compute_loss_pi(self.actor, self.critic, features, alpha, self.generator)
         self.actor_opt.zero_grad(set_to_none=True)
         loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
         self.actor_opt.step()
