@@ -397,18 +397,12 @@ class MagneticBlocksEnv(ObjectEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        agent_layout = None
-        if isinstance(options, dict) and isinstance(options.get("layout"), dict) and "agent" in options["layout"]:
-            # the agent may carry an angle: (x, y) or (x, y, angle); check_reset_options takes x, y
-            agent_layout = np.asarray(options["layout"]["agent"], dtype=np.float64)
-            if agent_layout.shape not in ((2,), (3,)) or not np.all(np.isfinite(agent_layout)):
-                raise ValueError(f"layout 'agent' must be a finite (2,) x, y or (3,) x, y, angle, got shape {agent_layout.shape}")
-            options = {**options, "layout": {**options["layout"], "agent": agent_layout[:2]}}
-        goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS)
+        goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS, ("x", "y", "angle"))
         rng = self.np_random
         if goal is None:
             goal = self._draw_goal(rng)
         objects = layout.get("objects") if layout else None
+        agent_layout = layout.get("agent") if layout else None
         if objects is None:
             objects = self._random_layout(rng)
         else:

@@ -28,11 +28,11 @@ def check_action(action, columns: tuple[str, ...]) -> list[float]:
     return values
 
 
-def check_reset_options(options, n: int, layout_columns: tuple[str, ...]):
+def check_reset_options(options, n: int, layout_columns: tuple[str, ...], agent_columns: tuple[str, ...] = ("x", "y")):
     """Validate ``reset(options=...)``; return (goal as a tuple or None, layout dict or None).
 
     ``layout_columns`` names the columns of ``layout["objects"]`` (an (n, len(columns)) array);
-    ``layout["agent"]`` is x, y, optionally followed by an angle.
+    ``layout["agent"]`` holds the first two or more of ``agent_columns`` (x, y, then e.g. an angle).
     """
     if options is None:
         return None, None
@@ -53,7 +53,7 @@ def check_reset_options(options, n: int, layout_columns: tuple[str, ...]):
         if not isinstance(layout, dict) or set(layout) - {"objects", "agent"}:
             raise ValueError(
                 f"options['layout'] must be a dict with keys 'objects' ((N, {len(layout_columns)}): {cols}) "
-                "and/or 'agent' (x, y)"
+                f"and/or 'agent' ({', '.join(agent_columns)})"
             )
         layout = dict(layout)
         if layout.get("objects") is not None:
@@ -66,7 +66,8 @@ def check_reset_options(options, n: int, layout_columns: tuple[str, ...]):
             layout["objects"] = obj
         if layout.get("agent") is not None:
             ag = np.asarray(layout["agent"], dtype=np.float64)
-            if ag.shape != (2,) or not np.all(np.isfinite(ag)):
-                raise ValueError(f"layout 'agent' must be a finite (2,) array of x, y, got shape {ag.shape}")
+            if ag.ndim != 1 or not 2 <= len(ag) <= len(agent_columns) or not np.all(np.isfinite(ag)):
+                allowed = " or ".join(f"({k},) {', '.join(agent_columns[:k])}" for k in range(2, len(agent_columns) + 1))
+                raise ValueError(f"layout 'agent' must be a finite array: {allowed}; got shape {ag.shape}")
             layout["agent"] = ag
     return goal, layout
