@@ -94,3 +94,18 @@ class BufferConfig:
 
     def __post_init__(self):
         validate(self)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The intrinsic reward's own model and the normalisation of what SAC sees."""
+
+    counterfactuals: int = param(4, "counterfactual samples o_B~ per transition (K), averaged", 1, 64, integer=True)
+    lr: float = param(3e-4, "learning rate of the reward's model (forward model, successor features, RND)", 1e-7, 1.0)
+    sf_gamma: float = param(0.9, "discount of the successor features (eq. 4)", 0.0, 0.9999)
+    tau: float = param(0.005, "Polyak rate of the successor features' target network", 0.0, 1.0)
+    normalize: bool = param(True, "divide intrinsic rewards by their running root-mean-square", choices=(True, False))
+    norm_momentum: float = param(0.01, "update rate of that running estimate", 0.0, 1.0)
+
+    def __post_init__(self):
+        validate(self)

@@ -139,6 +139,13 @@ class SAC:
         action, _ = self.actor(features, deterministic=deterministic, generator=self.generator)
         return (action[0] * self.action_scale + self.action_bias).cpu().numpy()
 
+    @torch.no_grad()
+    def policy(self, obs: Obs) -> torch.Tensor:
+        """Actions a ~ pi(. | s, g) for a batch of observations, in env units (for the successor
+        features' TD targets)."""
+        action, _ = self.actor(self.critic.encoder(obs), generator=self.generator)
+        return action * self.action_scale + self.action_bias
+
     def to_unit_action(self, env_action: torch.Tensor) -> torch.Tensor:
         """Env units to the policy's [-1, 1] (for actions stored in the buffer)."""
         return (env_action - self.action_bias) / self.action_scale

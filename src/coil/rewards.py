@@ -1,0 +1,255 @@
+"""Intrinsic rewards of COIL (AAAI-24) and its baselines, as pure functions and the modules that
+learn their models.
+
+- COIL-Forward, "Learning Interaction Skills with Counterfactual Forward Model" (eq. 1 and the
+  reward after it): ||o_A' - f(s~, a)||^2, with s~ the state whose o_B is a counterfactual sample.
+- COIL-SF, "... with Counterfactual Successor Features" (eqs. 2-5): ||Psi_A(s, a) - Psi_A(s~, a)||^2,
+  Psi_A learned by TD with cumulant phi(o_A) = o_A under the current goal-conditioned policy.
+- Baselines ("Baselines"): Sparse-GT (the env's reward), Forward-Curiosity ||o_A' - f(s, a)||^2,
+  SID ||Psi(s') - Psi(s)||^2 (successor feature control, Zhang et al. 2019), RND
+  ||f_random(o_A') - f(o_A')||^2 (Burda et al. 2019); and ``extrinsic`` for ordinary tasks.
+
+Every reward module has ``update(batch) -> metrics`` (one step of its own model) and
+``__call__(batch) -> (B,)`` (the reward SAC optimises, normalised by a running scale).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+from coil.buffer import Batch, ReplayBuffer
+from coil.config import NetConfig, RewardConfig
+from coil.nets import ForwardModel, Obs, SuccessorFeatures, make_encoder, mlp
+
+# ----- pure functions ------------------------------------------------------------------------
+
+
+def gather_object(objects: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """objects (B, N, D), index (B,) -> the indexed object of each row (B, D)."""
+    return objects.gather(1, index.view(-1, 1, 1).expand(-1, 1, objects.shape[-1])).squeeze(1)
+
+
+def intervene(objects: torch.Tensor, index: torch.Tensor, o_cf: torch.Tensor) -> torch.Tensor:
+    """Replace object ``index`` of each state by each of K counterfactual states.
+
+    objects (B, N, D), index (B,), o_cf (B, K, D) -> (B, K, N, D)."""
+    b, k = o_cf.shape[:2]
+    out = objects.unsqueeze(1).repeat(1, k, 1, 1)  # (B, K, N, D)
+    rows = torch.arange(b, device=objects.device)
+    out[rows, :, index] = o_cf  # (B, K, D) into object ``index`` of every copy
+    return out
+
+
+def coil_forward_reward(o_a_next: torch.Tensor, pred_cf: torch.Tensor) -> torch.Tensor:
+    """||o_A' - f(s~, a)||^2 averaged over K counterfactuals: (B, D), (B, K, D) -> (B,)."""
+    return ((o_a_next.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1)
+
+
+def coil_sf_reward(psi: torch.Tensor, psi_cf: torch.Tensor) -> torch.Tensor:
+    """Eq. 5, ||Psi_A(s, a) - Psi_A(s~, a)||^2 averaged over K: (B, d), (B, K, d) -> (B,)."""
+    return ((psi.unsqueeze(1) - psi_cf) ** 2).sum(-1).mean(1)
+
+
+def prediction_error(target: torch.Tensor, prediction: torch.Tensor) -> torch.Tensor:
+    """||target - prediction||^2 per row: Forward-Curiosity, SID and RND rewards. (B, d) -> (B,)."""
+    return ((target - prediction) ** 2).sum(-1)
+
+
+def sf_td_target(phi: torch.Tensor, psi_next: torch.Tensor, done: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Successor-feature TD target (eq. 4): phi(o_A) + gamma * Psi_target(s', a'). (B, d) -> (B, d)."""
+    return phi + gamma * (1.0 - done).unsqueeze(-1) * psi_next
+
+
+class RunningScale(nn.Module):
+    """Divides rewards by a running root-mean-square, so every method's reward is of order 1 and
+    one set of SAC settings serves all of them."""
+
+    def __init__(self, momentum: float, eps: float = 1e-8):
+        super().__init__()
+        self.momentum, self.eps = momentum, eps
+        self.register_buffer("mean_square", torch.tensor(0.0))
+        self.register_buffer("count", torch.tensor(0))
+
+    def forward(self, r: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            m = (r.detach() ** 2).mean()
+            self.mean_square.copy_(m if self.count == 0 else (1 - self.momentum) * self.mean_square + self.momentum * m)
+            self.count += 1
+        return r / (self.mean_square.sqrt() + self.eps)
+
+
+# ----- the modules ---------------------------------------------------------------------------
+
+
+def _obs(batch: Batch) -> Obs:
+    return Obs(batch.objects, batch.agent, batch.goal)
+
+
+def _next_obs(batch: Batch) -> Obs:
+    return Obs(batch.next_objects, batch.next_agent, batch.goal)
+
+
+def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
+    """The K counterfactual states as one batch: objects_cf (B, K, N, D) -> Obs of B*K rows."""
+    b, k = objects_cf.shape[:2]
+    return Obs(
+        objects_cf.flatten(0, 1),  # (B*K, N, D)
+        obs.agent.repeat_interleave(k, 0),  # (B*K, Da)
+        obs.goal.repeat_interleave(k, 0),  # (B*K, 2)
+    )
+
+
+class RewardModule(nn.Module):
+    """Base: the normalisation, an optimiser for the module's own model, the two entry points."""
+
+    def __init__(self, config: RewardConfig):
+        super().__init__()
+        self.config = config
+        self.scale = RunningScale(config.norm_momentum)
+
+    def _make_optimizer(self) -> None:
+        params = [p for p in self.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.Adam(params, lr=self.config.lr) if params else None
+
+    def raw(self, batch: Batch) -> torch.Tensor:
+        raise NotImplementedError
+
+    def loss(self, batch: Batch) -> torch.Tensor | None:
+        return None
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        loss = self.loss(batch)
+        if loss is None:
+            return {}
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return {"model_loss": loss.detach()}
+
+    @torch.no_grad()
+    def forward(self, batch: Batch) -> torch.Tensor:
+        r = self.raw(batch)
+        return self.scale(r) if self.config.normalize else r
+
+
+class Extrinsic(RewardModule):
+    """The environment's own reward: Sparse-GT on coil's envs (1 while A and B interact)."""
+
+    def raw(self, batch):
+        return batch.reward
+
+
+class ForwardReward(RewardModule):
+    """A forward model of o_A' and one of two rewards from it:
+
+    ``counterfactual=True``: COIL-Forward; ``False``: Forward-Curiosity."""
+
+    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, net: NetConfig, config: RewardConfig, counterfactual: bool, rng):
+        super().__init__(config)
+        n, d, da = dims
+        self.model = ForwardModel(make_encoder("set", dims, action_dim, net), action_dim, d, net)
+        self.buffer, self.counterfactual, self.rng = buffer, counterfactual, rng
+        self._make_optimizer()
+
+    def loss(self, batch):
+        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
+        return ((self.model(_obs(batch), batch.action) - o_a_next) ** 2).sum(-1).mean()
+
+    def raw(self, batch):
+        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
+        if not self.counterfactual:
+            return prediction_error(o_a_next, self.model(_obs(batch), batch.action))
+        k = self.config.counterfactuals
+        o_b_cf = self.buffer.counterfactual(gather_object(batch.objects, batch.goal[:, 1]), k, self.rng)  # (B, K, D)
+        obs_cf = _repeat_obs(_obs(batch), intervene(batch.objects, batch.goal[:, 1], o_b_cf))
+        pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
+        return coil_forward_reward(o_a_next, pred_cf)
+
+
+class SuccessorReward(RewardModule):
+    """Entity-centric successor features of A, learned by TD under the current policy, and a
+    reward from them: ``counterfactual=True``: COIL-SF (eq. 5) on Psi_A(s, a);
+    ``False``: SID on state features Psi_A(s), ||Psi(s') - Psi(s)||^2."""
+
+    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, policy: Callable[[Obs], torch.Tensor], net: NetConfig, config: RewardConfig, counterfactual: bool, rng):
+        super().__init__(config)
+        n, d, da = dims
+        self.uses_action = counterfactual
+        a = action_dim if counterfactual else 0
+        self.psi = SuccessorFeatures(make_encoder("set", dims, a, net), a, d, net)
+        self.psi_target = copy.deepcopy(self.psi).requires_grad_(False)
+        self.buffer, self.policy, self.counterfactual, self.rng = buffer, policy, counterfactual, rng
+        self._make_optimizer()
+
+    def _action(self, batch_action: torch.Tensor) -> torch.Tensor:
+        return batch_action if self.uses_action else batch_action[:, :0]
+
+    def loss(self, batch):
+        phi = gather_object(batch.objects, batch.goal[:, 0])  # (B, D): the cumulant phi(o_A) = o_A
+        with torch.no_grad():
+            next_obs = _next_obs(batch)
+            a_next = self._action(self.policy(next_obs))  # a' ~ pi(. | s', g)
+            target = sf_td_target(phi, self.psi_target(next_obs, a_next), batch.done, self.config.sf_gamma)
+        loss = ((self.psi(_obs(batch), self._action(batch.action)) - target) ** 2).sum(-1).mean()
+        return loss
+
+    def update(self, batch):
+        metrics = super().update(batch)
+        with torch.no_grad():
+            torch._foreach_lerp_(list(self.psi_target.parameters()), list(self.psi.parameters()), self.config.tau)
+        return metrics
+
+    def raw(self, batch):
+        obs, action = _obs(batch), self._action(batch.action)
+        psi = self.psi(obs, action)  # (B, d)
+        if not self.counterfactual:
+            return prediction_error(self.psi(_next_obs(batch), action), psi)
+        k = self.config.counterfactuals
+        o_b_cf = self.buffer.counterfactual(gather_object(batch.objects, batch.goal[:, 1]), k, self.rng)  # (B, K, D)
+        obs_cf = _repeat_obs(obs, intervene(batch.objects, batch.goal[:, 1], o_b_cf))
+        psi_cf = self.psi(obs_cf, action.repeat_interleave(k, 0)).view(len(psi), k, -1)  # (B, K, d)
+        return coil_sf_reward(psi, psi_cf)
+
+
+class RND(RewardModule):
+    """Random network distillation on o_A': a fixed random network and a predictor of it."""
+
+    def __init__(self, object_dim: int, net: NetConfig, config: RewardConfig):
+        super().__init__(config)
+        self.target = mlp(object_dim, net.hidden, net.hidden, net.mlp_layers).requires_grad_(False)
+        self.predictor = mlp(object_dim, net.hidden, net.hidden, net.mlp_layers)
+        self._make_optimizer()
+
+    def _errors(self, batch):
+        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
+        return prediction_error(self.target(o_a_next), self.predictor(o_a_next))
+
+    def loss(self, batch):
+        return self._errors(batch).mean()
+
+    def raw(self, batch):
+        return self._errors(batch)
+
+
+METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "extrinsic")
+
+
+def make_reward(method: str, dims, action_dim: int, buffer: ReplayBuffer, policy, net: NetConfig, config: RewardConfig, seed: int = 0) -> RewardModule:
+    """The reward module of ``method`` (one of ``METHODS``) for observations of (N, D, Da) = dims."""
+    rng = np.random.default_rng(seed + 1)
+    if method in ("sparse-gt", "extrinsic"):
+        # Sparse-GT is the paper's name for the env reward on coil's envs; it is not normalised
+        return Extrinsic(dataclasses.replace(config, normalize=False))
+    if method in ("coil-forward", "forward-curiosity"):
+        return ForwardReward(dims, action_dim, buffer, net, config, counterfactual=method == "coil-forward", rng=rng)
+    if method in ("coil-sf", "sid"):
+        return SuccessorReward(dims, action_dim, buffer, policy, net, config, counterfactual=method == "coil-sf", rng=rng)
+    if method == "rnd":
+        return RND(dims[1], net, config)
+    raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")

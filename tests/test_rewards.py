@@ -1,0 +1,143 @@
+"""Intrinsic rewards: the pure functions against hand computations and a closed-form successor
+feature, the modules' models learning, and COIL-Forward singling out interactions."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import coil  # noqa: F401
+from coil.buffer import ReplayBuffer
+from coil.config import BufferConfig, NetConfig, RewardConfig, SACConfig
+from coil.envs.pilots import stacking_pilot
+from coil.rewards import (
+    METHODS,
+    RunningScale,
+    coil_forward_reward,
+    coil_sf_reward,
+    gather_object,
+    intervene,
+    make_reward,
+    prediction_error,
+    sf_td_target,
+)
+from coil.sac import SAC
+
+NET = NetConfig(hidden=32, heads=2)
+
+
+def test_intervene_replaces_only_object_b_in_every_copy():
+    objects = torch.arange(2 * 3 * 2, dtype=torch.float32).view(2, 3, 2)
+    index = torch.tensor([2, 0])
+    cf = -torch.arange(2 * 4 * 2, dtype=torch.float32).view(2, 4, 2) - 1
+    out = intervene(objects, index, cf)
+    assert out.shape == (2, 4, 3, 2)
+    for b in range(2):
+        for k in range(4):
+            for i in range(3):
+                expected = cf[b, k] if i == index[b] else objects[b, i]
+                torch.testing.assert_close(out[b, k, i], expected)
+    torch.testing.assert_close(gather_object(objects, index), torch.stack([objects[0, 2], objects[1, 0]]))
+
+
+def test_reward_functions_on_hand_computed_values():
+    o_a_next = torch.tensor([[1.0, 2.0], [0.0, 0.0]])
+    pred_cf = torch.tensor([[[1.0, 2.0], [2.0, 2.0]], [[3.0, 4.0], [0.0, 0.0]]])  # K = 2
+    torch.testing.assert_close(coil_forward_reward(o_a_next, pred_cf), torch.tensor([0.5, 12.5]))
+    torch.testing.assert_close(coil_sf_reward(o_a_next, pred_cf), torch.tensor([0.5, 12.5]))
+    torch.testing.assert_close(prediction_error(o_a_next, torch.tensor([[0.0, 0.0], [1.0, 1.0]])), torch.tensor([5.0, 2.0]))
+
+
+def test_successor_feature_td_target_has_the_closed_form_fixed_point():
+    """On a Markov chain, iterating the TD target converges to (I - gamma P)^-1 Phi (eq. 4)."""
+    rng = np.random.default_rng(0)
+    p = rng.random((5, 5))
+    p /= p.sum(1, keepdims=True)
+    phi = rng.normal(size=(5, 3))
+    gamma = 0.8
+    closed_form = np.linalg.solve(np.eye(5) - gamma * p, phi)
+    psi = torch.zeros(5, 3, dtype=torch.float64)
+    phi_t, p_t = torch.as_tensor(phi), torch.as_tensor(p)
+    for _ in range(200):
+        psi = sf_td_target(phi_t, p_t @ psi, torch.zeros(5, dtype=torch.float64), gamma)  # expected next Psi
+    np.testing.assert_allclose(psi.numpy(), closed_form, atol=1e-8)
+    # a terminal transition bootstraps nothing
+    torch.testing.assert_close(sf_td_target(phi_t, psi, torch.ones(5, dtype=torch.float64), gamma), phi_t)
+
+
+def test_running_scale_brings_rewards_to_unit_rms():
+    scale = RunningScale(momentum=0.05)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(300):
+        out = scale(7.0 * torch.rand(256, generator=g) ** 3)
+    assert (out**2).mean().sqrt().item() == pytest.approx(1.0, rel=0.15)
+
+
+def pilot_data(steps: int, num_objects: int = 3, seed: int = 0):
+    """Stacking Box transitions, half from the pilot (so interactions happen), half random."""
+    env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
+    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras={"stacked": ((), np.bool_)})
+    rng = np.random.default_rng(seed)
+    obs, info = env.reset(seed=seed)
+    use_pilot = True
+    for t in range(steps):
+        a = stacking_pilot(obs) if use_pilot else rng.uniform(-1, 1, 3)
+        if use_pilot:
+            a = a + rng.normal(0, 0.3, 3)
+        nxt, r, te, tr, next_info = env.step(np.clip(a, -1, 1).astype(np.float32))
+        stacked = bool(next_info["is_success"] and not info["is_success"])  # A landed on B now
+        buf.add(obs, np.clip(a, -1, 1), r, nxt, te, {"stacked": stacked})
+        obs, info = nxt, next_info
+        if tr:
+            obs, info = env.reset()
+            use_pilot = rng.random() < 0.7
+    return env, buf
+
+
+@pytest.fixture(scope="module")
+def data():
+    return pilot_data(3000)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_gives_finite_per_transition_rewards_and_its_model_learns(method, data):
+    env, buf = data
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
+    reward = make_reward(method, agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(lr=1e-3), seed=0)
+    rng = np.random.default_rng(0)
+    fixed = buf.sample(256, rng)
+    first = reward.update(fixed).get("model_loss")
+    for _ in range(60):
+        reward.update(buf.sample(256, rng))
+    r = reward(fixed)
+    assert r.shape == (256,) and torch.isfinite(r).all()
+    if method in ("sparse-gt", "extrinsic"):
+        torch.testing.assert_close(r, fixed.reward)
+    elif method != "sid":  # SID's TD loss moves with its own target
+        assert reward.update(fixed)["model_loss"] < first
+
+
+def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
+    """After fitting the forward model, the counterfactual reward singles out the steps at which A
+    is put on B: there, moving B elsewhere changes where A ends up."""
+    env, buf = data
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
+    reward = make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(lr=2e-3, normalize=False), seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(800):
+        reward.update(buf.sample(256, rng))
+    stacked = buf.extras["stacked"][: len(buf)]
+    assert stacked.sum() >= 10
+    batch = buf.sample(len(buf), np.random.default_rng(2))
+    r = reward(batch)
+    events = batch.extras["stacked"]
+    assert r[events].mean() > 5 * r[~events].mean()
+
+
+def test_unknown_method_is_rejected(data):
+    env, buf = data
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
+    with pytest.raises(ValueError, match="method"):
+        make_reward("empowerment", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig())
