@@ -32,3 +32,58 @@ def test_unknown_command_exits_with_usage():
     with pytest.raises(SystemExit) as exc:
         main(["fly"])
     assert exc.value.code == 2
+
+
+def test_every_config_field_is_an_option_of_coil_train():
+    import dataclasses
+
+    from coil.cli import SECTIONS, build_parser, option_name
+
+    train_parser = build_parser()._subparsers._group_actions[0].choices["train"]
+    options = {s for a in train_parser._actions for s in a.option_strings}
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            if (section, f.name) != ("train", "env_id"):
+                assert option_name(section, f.name) in options
+
+
+def test_options_reach_the_config(tmp_path):
+    from coil.cli import build_parser, config_from_args
+
+    args = build_parser().parse_args(
+        ["train", "coil/MagneticBlocks-v0", "--method", "sid", "--sac-gamma", "0.9", "--net-hidden", "32",
+         "--reward-normalize", "false", "--sac-target-entropy", "none", "--out", str(tmp_path)]
+    )
+    config = config_from_args(args)
+    assert config.train.env_id == "coil/MagneticBlocks-v0" and config.train.method == "sid"
+    assert config.sac.gamma == 0.9 and config.net.hidden == 32 and config.reward.normalize is False
+    assert config.sac.target_entropy is None and config.train.out == str(tmp_path)
+    assert config.sac.tau == 0.005  # untouched fields keep their defaults
+
+
+def test_a_bad_value_names_the_field(capsys):
+    assert main(["train", "--sac-gamma", "2.0", "--quiet"]) == 2
+    assert "SACConfig.gamma" in capsys.readouterr().err
+
+
+def test_train_eval_plot_round_trip(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--steps", "160", "--eval-every", "80", "--eval-episodes", "2", "--sac-warmup-steps", "50",
+            "--sac-batch-size", "32", "--net-hidden", "16", "--net-heads", "2", "--out", str(run), "--quiet"]
+    assert main(args) == 0
+    trained = json.loads(capsys.readouterr().out)
+    assert trained["step"] == 160 and (run / "success.png").exists()
+
+    assert main(["eval", str(run), "--episodes", "2", "--num-objects", "5"]) == 0
+    evaluated = json.loads(capsys.readouterr().out)
+    assert evaluated["num_objects"] == 5 and 0.0 <= evaluated["success_rate"] <= 1.0  # same weights, more objects
+
+    png = tmp_path / "curves.png"
+    assert main(["plot", str(run), str(run), "--out", str(png)]) == 0
+    assert png.exists() and png.stat().st_size > 1000
+    assert json.loads(capsys.readouterr().out)["plot"] == str(png)
+
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0  # already complete: nothing to add
+    assert json.loads(capsys.readouterr().out)["step"] == 160
+    assert main(["eval", str(tmp_path)]) == 2
+    assert "not a coil run directory" in capsys.readouterr().err

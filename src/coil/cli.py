@@ -1,21 +1,181 @@
-"""The ``coil`` command line.
+"""The ``coil`` command line: ``train``, ``eval``, ``plot`` and ``demo``.
 
-``coil demo`` runs an environment's scripted pilot, reports how often it makes the goal
-interaction, and can save a film strip of one episode.
+The options of ``coil train`` are generated from the config dataclasses (``coil.config``): every
+field of ``TrainConfig`` is ``--field-name``, every field of the other sections is
+``--section-field-name`` (``--sac-gamma``, ``--net-hidden``, ...), with the field's help text.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import dataclasses
 import json
 import sys
+from collections import defaultdict
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import coil
+from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
 from coil.envs.pilots import PILOTS, pilot_for
+
+SECTIONS = {"train": TrainConfig, "sac": SACConfig, "net": NetConfig, "buffer": BufferConfig, "reward": RewardConfig}
+
+
+# ----- options from the dataclasses ------------------------------------------------------------
+
+
+def _parser_for(annotation: str):
+    """An argparse type for a field annotated e.g. 'int', 'float | None', 'bool'."""
+    optional = "None" in annotation
+    base = annotation.split("|")[0].strip()
+
+    def parse(text: str):
+        if optional and text.lower() == "none":
+            return None
+        if base == "bool":
+            if text.lower() in ("true", "1", "yes"):
+                return True
+            if text.lower() in ("false", "0", "no"):
+                return False
+            raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+        try:
+            return {"int": int, "float": float}.get(base, str)(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {base}{' or none' if optional else ''}, got {text!r}") from None
+
+    parse.__name__ = base
+    return parse
+
+
+def option_name(section: str, field: str) -> str:
+    name = field.replace("_", "-")
+    return f"--{name}" if section == "train" else f"--{section}-{name}"
+
+
+def add_config_options(parser: argparse.ArgumentParser) -> None:
+    for section, cls in SECTIONS.items():
+        group = parser.add_argument_group(f"{section} options", cls.__doc__.strip().splitlines()[0])
+        for f in dataclasses.fields(cls):
+            if (section, f.name) == ("train", "env_id"):
+                continue  # the positional ENV_ID
+            default = f.default if f.default is not dataclasses.MISSING else None
+            choices = f.metadata.get("choices")
+            group.add_argument(
+                option_name(section, f.name),
+                dest=f"{section}.{f.name}",
+                type=_parser_for(str(f.type)),
+                default=argparse.SUPPRESS,
+                metavar=None if choices else str(f.type).split("|")[0].strip().upper(),
+                choices=choices,
+                help=f"{f.metadata['help']} (default: {default})",
+            )
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    """RunConfig from the options given; anything not given keeps its default."""
+    given = defaultdict(dict)
+    for key, value in vars(args).items():
+        if "." in key:
+            section, field = key.split(".", 1)
+            given[section][field] = value
+    if getattr(args, "env_id", None):
+        given["train"]["env_id"] = args.env_id
+    return RunConfig(**{section: cls(**given[section]) for section, cls in SECTIONS.items()})
+
+
+# ----- the commands --------------------------------------------------------------------------
+
+
+def train_command(args: argparse.Namespace) -> dict:
+    from coil.trainer import read_config, train
+
+    if args.resume:
+        if any("." in k for k in vars(args)) or args.env_id:
+            raise ValueError("--resume continues a run with its own config.json; give no other options")
+        config = read_config(Path(args.resume))
+    else:
+        config = config_from_args(args)
+    result = train(config, resume=bool(args.resume), progress=not args.quiet)
+    png = Path(config.train.out) / "success.png"
+    plot_runs([Path(config.train.out)], png)
+    return {**result, "plot": str(png)}
+
+
+def eval_command(args: argparse.Namespace) -> dict:
+    import torch
+
+    from coil.sac import SAC
+    from coil.trainer import CHECKPOINT, evaluate, load_checkpoint, make_env, read_config
+
+    run_dir = Path(args.run_dir)
+    config = read_config(run_dir)
+    torch.set_num_threads(config.train.threads)
+    env = make_env(config.train, args.num_objects, args.object_scale)
+    agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=config.train.seed)
+    state = load_checkpoint(run_dir / CHECKPOINT)
+    agent.load_state_dict(state["agent"])
+    result = evaluate(agent, env, args.episodes)
+    return {
+        "run": str(run_dir),
+        "step": state["step"],
+        "env": config.train.env_id,
+        "num_objects": args.num_objects or config.train.num_objects,
+        "object_scale": args.object_scale or config.train.object_scale,
+        "episodes": args.episodes,
+        **result,
+    }
+
+
+def read_metrics(run_dir: Path) -> tuple[str, list[dict]]:
+    from coil.trainer import METRICS, read_config
+
+    config = read_config(run_dir)
+    label = f"{config.train.method} ({config.train.env_id.split('/')[-1]}, {config.train.num_objects} objects)"
+    with (run_dir / METRICS).open() as f:
+        return label, [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
+
+
+def plot_runs(run_dirs: list[Path], png: Path) -> Path:
+    """Success rate against steps: per label (method and env), the mean over its runs (seeds)
+    and a band from the lowest to the highest."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = defaultdict(list)
+    for run_dir in run_dirs:
+        label, rows = read_metrics(run_dir)
+        if rows:
+            curves[label].append(([r["step"] for r in rows], [r["success_rate"] for r in rows]))
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for label, runs in sorted(curves.items()):
+        length = min(len(steps) for steps, _ in runs)
+        steps = np.array(runs[0][0][:length])
+        values = np.array([v[:length] for _, v in runs])  # (seeds, evals)
+        line = ax.plot(steps, values.mean(0), label=f"{label}, {len(runs)} seed{'s' * (len(runs) > 1)}")[0]
+        if len(runs) > 1:
+            ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return png
+
+
+def plot_command(args: argparse.Namespace) -> dict:
+    runs = [Path(r) for r in args.runs]
+    png = Path(args.out) if args.out else (runs[0] / "success.png" if len(runs) == 1 else Path("success.png"))
+    return {"plot": str(plot_runs(runs, png)), "runs": [str(r) for r in runs]}
 
 
 def demo(args: argparse.Namespace) -> dict:
@@ -69,7 +229,27 @@ def save_strip(frames: list[np.ndarray], path: Path, per_row: int = 6) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="coil", description=coil.__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"coil {coil.__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command")
+
+    p = sub.add_parser("train", help="train a goal-conditioned skill (the default command)")
+    p.add_argument("env_id", nargs="?", default=None, help=f"environment id (default: {TrainConfig.env_id})")
+    p.add_argument("--resume", metavar="DIR", default=None, help="continue the run in DIR from its checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_config_options(p)
+    p.set_defaults(handler=train_command)
+
+    p = sub.add_parser("eval", help="evaluate a run's checkpoint, print JSON")
+    p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train")
+    p.add_argument("--num-objects", type=int, default=None, help="evaluate on this many objects instead")
+    p.add_argument("--object-scale", type=float, default=None, help="evaluate on objects of this size instead")
+    p.add_argument("--episodes", type=int, default=50, help="evaluation episodes")
+    p.set_defaults(handler=eval_command)
+
+    p = sub.add_parser("plot", help="draw success curves of runs (mean and spread over seeds) to PNG")
+    p.add_argument("runs", nargs="+", help="run directories")
+    p.add_argument("--out", default=None, help="PNG path (default: RUN/success.png for one run)")
+    p.set_defaults(handler=plot_command)
+
     p = sub.add_parser("demo", help="run an environment's scripted pilot and report its success rate")
     p.add_argument("--env", default="coil/StackingBox-v0", choices=sorted(PILOTS), help="environment id")
     p.add_argument("--num-objects", type=int, default=4, help="number of objects (2 to 8)")
@@ -77,14 +257,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--frames", default=None, help="save a film strip of the first episode to this PNG")
     p.add_argument("--frame-every", type=int, default=6, help="steps between film-strip frames")
-    p.set_defaults(run=demo)
+    p.set_defaults(handler=demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    args = parser.parse_args(argv or ["train"])  # plain `coil` is `coil train`
     try:
-        result = args.run(args)
+        result = args.handler(args)
     except ValueError as err:
         print(f"coil {args.command}: error: {err}", file=sys.stderr)
         return 2

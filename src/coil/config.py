@@ -15,6 +15,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
+METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "extrinsic")
+"""The rewards a run can optimise (see ``coil.rewards``)."""
+
+
 def param(default: Any, help: str, low: float | None = None, high: float | None = None, choices=None, integer=False):
     """A dataclass field with its help text and allowed values (checked by :func:`validate`)."""
     return field(
@@ -109,3 +113,51 @@ class RewardConfig:
 
     def __post_init__(self):
         validate(self)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run: which env and method, how long, how it is evaluated and saved."""
+
+    env_id: str = param("coil/StackingBox-v0", "Gymnasium id of the environment")
+    method: str = param("coil-forward", "the reward SAC optimises", choices=METHODS)
+    num_objects: int | None = param(3, "objects in a coil env (None for other envs)", 2, 8, integer=True)
+    object_scale: float = param(1.0, "size of the objects relative to the default (coil envs)", 0.25, 1.5)
+    steps: int = param(20_000, "environment steps in all (a resumed run continues up to it)", 1, 10**9, integer=True)
+    seed: int = param(0, "seed of the env, the networks and the sampling", 0, 2**31 - 1, integer=True)
+    eval_every: int = param(2_500, "environment steps between evaluations (and checkpoints)", 1, 10**9, integer=True)
+    eval_episodes: int = param(50, "episodes per evaluation, deterministic policy, random goals", 1, 10**6, integer=True)
+    save_buffer: bool = param(False, "checkpoint the replay buffer too (exact resume, large files)", choices=(True, False))
+    threads: int = param(1, "torch threads (one per process is fastest on a 2-core machine)", 1, 256, integer=True)
+    out: str = param("runs/latest", "directory for config.json, metrics.csv, checkpoints and the plot")
+
+    def __post_init__(self):
+        validate(self)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a run needs; written to ``DIR/config.json``."""
+
+    train: TrainConfig = field(default_factory=TrainConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    net: NetConfig = field(default_factory=NetConfig)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RunConfig":
+        kinds = {"train": TrainConfig, "sac": SACConfig, "net": NetConfig, "buffer": BufferConfig, "reward": RewardConfig}
+        unknown = set(d) - set(kinds)
+        if unknown:
+            raise ValueError(f"unknown config sections {sorted(unknown)}; allowed: {sorted(kinds)}")
+        sections = {}
+        for k, v in d.items():
+            allowed = {f.name for f in dataclasses.fields(kinds[k])}
+            if set(v) - allowed:
+                raise ValueError(f"unknown fields {sorted(set(v) - allowed)} in config section {k!r}; allowed: {sorted(allowed)}")
+            sections[k] = kinds[k](**v)
+        return cls(**sections)

@@ -24,7 +24,7 @@ import torch
 from torch import nn
 
 from coil.buffer import Batch, ReplayBuffer
-from coil.config import NetConfig, RewardConfig
+from coil.config import METHODS, NetConfig, RewardConfig
 from coil.nets import ForwardModel, Obs, SuccessorFeatures, make_encoder, mlp
 
 # ----- pure functions ------------------------------------------------------------------------
@@ -112,6 +112,7 @@ class RewardModule(nn.Module):
         super().__init__()
         self.config = config
         self.scale = RunningScale(config.norm_momentum)
+        self.optimizer = None  # set by modules that learn a model
 
     def _make_optimizer(self) -> None:
         params = [p for p in self.parameters() if p.requires_grad]
@@ -235,9 +236,6 @@ class RND(RewardModule):
 
     def raw(self, batch):
         return self._errors(batch)
-
-
-METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "extrinsic")
 
 
 def make_reward(method: str, dims, action_dim: int, buffer: ReplayBuffer, policy, net: NetConfig, config: RewardConfig, seed: int = 0) -> RewardModule:

@@ -1,0 +1,200 @@
+"""The training loop of COIL (AAAI-24), "Implementation Details": collect with the goal-conditioned
+policy (a new goal (A, B) every episode), then alternately update the reward's model and the
+policy (SAC) on the sampled batch; evaluate, log, checkpoint and resume.
+
+``train(config)`` (also ``coil.train``) is the Python API; ``coil train`` calls it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import coil.envs  # noqa: F401  (registers the environments)
+from coil.buffer import ReplayBuffer
+from coil.config import RunConfig
+from coil.rewards import make_reward
+from coil.sac import SAC
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT = "checkpoint.pt"
+METRICS = "metrics.csv"
+CONFIG = "config.json"
+METRIC_COLUMNS = ("step", "success_rate", "interaction_fraction", "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s")
+
+
+def make_env(train, num_objects: int | None = None, object_scale: float | None = None) -> gym.Env:
+    """The run's environment; coil envs get their number and size of objects."""
+    kwargs = {}
+    n = train.num_objects if num_objects is None else num_objects
+    scale = train.object_scale if object_scale is None else object_scale
+    if train.env_id == "coil/StackingBox-v0":
+        kwargs = {"num_objects": n, "object_size": scale}
+    elif train.env_id == "coil/MagneticBlocks-v0":
+        kwargs = {"num_objects": n, "object_scale": scale}
+    return gym.make(train.env_id, **kwargs)
+
+
+def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = 10_000) -> dict[str, float]:
+    """Deterministic policy on ``episodes`` episodes with random goals (the same ones every time):
+    an episode succeeds if the goal interaction happens at any step."""
+    successes, in_interaction, steps = 0, 0, 0
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k)
+        done, hit = False, False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+            success = bool(info.get("is_success", False))
+            hit |= success
+            in_interaction += success
+            steps += 1
+            done = terminated or truncated
+        successes += hit
+    return {"success_rate": successes / episodes, "interaction_fraction": in_interaction / max(steps, 1)}
+
+
+class Run:
+    """Everything that lives through a run and goes into its checkpoint."""
+
+    def __init__(self, config: RunConfig):
+        self.config = c = config
+        torch.set_num_threads(c.train.threads)
+        self.env = make_env(c.train)
+        self.eval_env = make_env(c.train)
+        self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed)
+        self.buffer = ReplayBuffer.for_spaces(self.env.observation_space, self.env.action_space, c.buffer, device=c.sac.device)
+        self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
+        self.reward.to(self.agent.device)
+        self.rng = np.random.default_rng(c.train.seed)
+        self.step = 0
+        self.update_credit = 0.0  # fractional updates owed (updates_per_step may be < 1)
+
+    def state_dict(self) -> dict:
+        state = {
+            "format": "coil-checkpoint-1",
+            "step": self.step,
+            "update_credit": self.update_credit,
+            "agent": self.agent.state_dict(),
+            "reward": self.reward.state_dict(),
+            "reward_opt": self.reward.optimizer.state_dict() if self.reward.optimizer else None,
+            "rng": self.rng.bit_generator.state,
+        }
+        if self.config.train.save_buffer:
+            n = len(self.buffer)
+            state["buffer"] = {
+                "pos": self.buffer.pos,
+                "size": n,
+                **{name: torch.from_numpy(getattr(self.buffer, name)[:n].copy()) for name in ("objects", "next_objects", "agent", "next_agent", "goal", "action", "reward", "done")},
+            }
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.step = int(state["step"])
+        self.update_credit = float(state["update_credit"])
+        self.agent.load_state_dict(state["agent"])
+        self.reward.load_state_dict(state["reward"])
+        if state["reward_opt"] is not None:
+            self.reward.optimizer.load_state_dict(state["reward_opt"])
+        self.rng.bit_generator.state = state["rng"]
+        if "buffer" in state:
+            saved = state["buffer"]
+            for name in ("objects", "next_objects", "agent", "next_agent", "goal", "action", "reward", "done"):
+                getattr(self.buffer, name)[: saved["size"]] = saved[name].numpy()
+            self.buffer.pos, self.buffer.size = int(saved["pos"]), int(saved["size"])
+
+
+def load_checkpoint(path: Path) -> dict:
+    """A checkpoint written by :func:`train`, loaded without unpickling arbitrary objects."""
+    if not Path(path).exists():
+        raise ValueError(f"{path} does not exist: the run has no checkpoint yet")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncated, corrupted, or not a torch file at all
+        raise ValueError(f"{path} is not a readable coil checkpoint ({type(err).__name__}: {err})") from err
+    if not isinstance(state, dict) or state.get("format") != "coil-checkpoint-1":
+        raise ValueError(f"{path} is a torch file but not a coil checkpoint")
+    return state
+
+
+def read_config(run_dir: Path) -> RunConfig:
+    path = Path(run_dir) / CONFIG
+    if not path.exists():
+        raise ValueError(f"{run_dir} has no {CONFIG}: it is not a coil run directory")
+    return RunConfig.from_dict(json.loads(path.read_text()))
+
+
+def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
+    """Train one run; returns its final evaluation and where everything was written.
+
+    With ``resume=True`` the run in ``config.train.out`` continues from its checkpoint (its
+    config.json wins over ``config``)."""
+    out = Path(config.train.out)
+    if resume:
+        config = read_config(out)
+    out.mkdir(parents=True, exist_ok=True)
+    run = Run(config)
+    c = config
+    if resume and (out / CHECKPOINT).exists():
+        run.load_state_dict(load_checkpoint(out / CHECKPOINT))
+        log.info("resumed %s at step %d", out, run.step)
+    else:
+        (out / CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+        with (out / METRICS).open("w", newline="") as f:
+            csv.writer(f).writerow(METRIC_COLUMNS)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=c.train.steps, initial=run.step, unit="step", dynamic_ncols=True)
+    env, agent, buffer, reward = run.env, run.agent, run.buffer, run.reward
+    obs, _ = env.reset(seed=c.train.seed + run.step)
+    env.action_space.seed(c.train.seed + run.step)
+    start, start_step, info_u, last_eval = time.perf_counter(), run.step, {}, None
+    while run.step < c.train.steps:
+        if run.step < c.sac.warmup_steps:
+            action = env.action_space.sample()
+        else:
+            action = agent.act(obs)
+        next_obs, r, terminated, truncated, _ = env.step(action)
+        buffer.add(obs, action, r, next_obs, terminated)
+        obs = env.reset()[0] if terminated or truncated else next_obs  # a new goal every episode
+        run.step += 1
+
+        if run.step > c.sac.warmup_steps and len(buffer) >= c.sac.batch_size:
+            run.update_credit += c.sac.updates_per_step
+            while run.update_credit >= 1.0:
+                batch = buffer.sample(c.sac.batch_size, run.rng)
+                info_m = reward.update(batch)  # the reward's model, then the policy on its reward
+                info_u = {**agent.update(batch, reward), **info_m}
+                run.update_credit -= 1.0
+
+        if run.step % c.train.eval_every == 0 or run.step == c.train.steps:
+            last_eval = evaluate(agent, run.eval_env, c.train.eval_episodes)
+            elapsed = time.perf_counter() - start
+            row = {
+                "step": run.step,
+                **last_eval,
+                **{k: float(info_u[k]) if k in info_u else "" for k in ("reward", "alpha", "loss_q", "model_loss")},
+                "steps_per_second": (run.step - start_step) / elapsed,
+                "wall_s": elapsed,
+            }
+            with (out / METRICS).open("a", newline="") as f:
+                csv.writer(f).writerow([f"{row[k]:.6g}" if isinstance(row[k], float) else row[k] for k in METRIC_COLUMNS])
+            torch.save(run.state_dict(), out / (CHECKPOINT + ".tmp"))
+            (out / (CHECKPOINT + ".tmp")).replace(out / CHECKPOINT)  # never a half-written checkpoint
+            if bar is not None:
+                bar.set_postfix(success=f"{last_eval['success_rate']:.2f}", refresh=False)
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return {"out": str(out), "step": run.step, **(last_eval or {})}

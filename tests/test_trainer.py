@@ -1,0 +1,87 @@
+"""The training loop: outputs, resuming, checkpoints that fail clearly, the Python API."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+
+import pytest
+import torch
+
+import coil
+from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
+from coil.trainer import CHECKPOINT, METRIC_COLUMNS, load_checkpoint, read_config, train
+
+
+def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
+    return RunConfig(
+        train=TrainConfig(method=method, steps=steps, eval_every=120, eval_episodes=2, out=str(out), **train_kwargs),
+        sac=SACConfig(warmup_steps=60, batch_size=32),
+        net=NetConfig(hidden=16, heads=2),
+    )
+
+
+def metrics(run_dir):
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_a_run_writes_its_config_metrics_and_checkpoint(tmp_path):
+    result = train(tiny(tmp_path / "run"))
+    run = tmp_path / "run"
+    assert result["step"] == 240 and 0.0 <= result["success_rate"] <= 1.0
+    rows = metrics(run)
+    assert [int(r["step"]) for r in rows] == [120, 240]
+    assert list(rows[0]) == list(METRIC_COLUMNS)
+    assert read_config(run) == tiny(run)  # config.json round-trips exactly
+    state = load_checkpoint(run / CHECKPOINT)
+    assert state["step"] == 240 and state["agent"]["updates"] == 240 - 60
+
+
+@pytest.mark.parametrize("method", ["coil-sf", "sparse-gt", "rnd"])
+def test_every_kind_of_reward_trains(tmp_path, method):
+    assert train(tiny(tmp_path / method, method=method, steps=120))["step"] == 120
+
+
+def test_resume_continues_where_the_run_stopped(tmp_path):
+    run = tmp_path / "run"
+    train(tiny(run, steps=120, save_buffer=True))
+    # the user extends the run: more steps in its config.json, then --resume
+    config = json.loads((run / "config.json").read_text())
+    config["train"]["steps"] = 240
+    (run / "config.json").write_text(json.dumps(config))
+    result = train(tiny(run), resume=True)
+    assert result["step"] == 240
+    assert [int(r["step"]) for r in metrics(run)] == [120, 240]
+    state = load_checkpoint(run / CHECKPOINT)
+    assert state["agent"]["updates"] == 240 - 60  # the update counter carried over
+    assert state["buffer"]["size"] == 240  # and so did the saved replay buffer
+
+
+def test_a_truncated_or_foreign_checkpoint_is_a_clear_error(tmp_path):
+    train(tiny(tmp_path / "run", steps=120))
+    path = tmp_path / "run" / CHECKPOINT
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="not a readable coil checkpoint"):
+        load_checkpoint(path)
+    torch.save({"weights": torch.zeros(3)}, path)
+    with pytest.raises(ValueError, match="not a coil checkpoint"):
+        load_checkpoint(path)
+    with pytest.raises(ValueError, match="does not exist"):
+        load_checkpoint(tmp_path / "nowhere.pt")
+    with pytest.raises(ValueError, match="not a coil run directory"):
+        read_config(tmp_path)
+
+
+def test_config_from_a_foreign_file_is_rejected():
+    with pytest.raises(ValueError, match="sections"):
+        RunConfig.from_dict({"train": {}, "optimiser": {}})
+    with pytest.raises(ValueError, match="stepz"):
+        RunConfig.from_dict({"train": {"stepz": 3}})
+
+
+def test_train_is_the_python_api(tmp_path):
+    assert coil.train is train
+    assert dataclasses.is_dataclass(RunConfig())
