@@ -20,6 +20,7 @@ from coil.rewards import (
     gather_object,
     intervene,
     make_reward,
+    oracle_reward,
     prediction_error,
     sf_td_target,
 )
@@ -101,7 +102,7 @@ def data():
     return pilot_data(3000)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "oracle"])  # the oracle: below
 def test_every_method_gives_finite_per_transition_rewards_and_its_model_learns(method, data):
     env, buf = data
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
@@ -141,3 +142,58 @@ def test_unknown_method_is_rejected(data):
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
     with pytest.raises(ValueError, match="method"):
         make_reward("empowerment", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig())
+
+
+def stacked_pair_env(env_id="coil/StackingBox-v0"):
+    """Stacking Box with box 0 (A) resting on box 1 (B) and box 2 far away."""
+    env = gym.make(env_id, num_objects=3).unwrapped
+    obs, _ = env.reset(seed=0, options={"goal": (0, 1), "layout": {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [-2.0, -2.0]]), "agent": np.array([0.0, 0.0])}})
+    for _ in range(10):  # carry 0 onto 1 with the pilot
+        obs, *_ = env.step(stacking_pilot(obs))
+    assert env._support[0] == 1
+    return env, obs
+
+
+def test_oracle_is_positive_when_a_rests_on_b_and_exactly_zero_when_they_are_apart():
+    env, obs = stacked_pair_env()
+    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    idle = np.array([0.0, 0.0, -1.0], dtype=np.float32)
+    elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0], [-2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
+    state = env.get_state()
+    next_obs = env.step(idle)[0]
+    assert oracle_reward(scratch, state, idle, next_obs, 0, 1, elsewhere) >= 1.0  # A falls a level
+    # the goal (0, 2): box 2 is nowhere near A, so moving it changes nothing for A, exactly
+    state = env.get_state()
+    next_obs = env.step(idle)[0]
+    assert oracle_reward(scratch, state, idle, next_obs, 0, 2, elsewhere) == 0.0
+
+
+def test_oracle_on_magnetic_blocks_sees_the_weight_of_a_connected_block():
+    from coil.envs import magnetic_blocks as mb
+
+    h = mb.BLOCK_HALF
+    env = gym.make("coil/MagneticBlocks-v0", num_objects=3).unwrapped
+    layout = np.array([[0.0, 0.0, 0.0], [2 * h + 0.02, 0.0, 0.0], [-2.0, 2.0, 0.3]])
+    env.reset(seed=0, options={"goal": (0, 1), "layout": {"objects": layout, "agent": np.array([-h - mb.AGENT_RADIUS - 0.02, 0.0])}})
+    env.step(np.array([0.0, 0.0, 0.0, -1.0]))
+    assert env._connected[0, 1]
+    scratch = gym.make("coil/MagneticBlocks-v0", num_objects=3)
+    push = np.array([1.0, 0.0, 0.0, -1.0], dtype=np.float32)
+    for _ in range(3):
+        env.step(push)  # the agent pushes A, dragging B along
+    elsewhere = np.array([[2.0, -2.0, 1, 0, 0, 0, 0, 0, 0]], dtype=np.float32)
+    state = env.get_state()
+    next_obs = env.step(push)[0]
+    assert oracle_reward(scratch, state, push, next_obs, 0, 1, elsewhere) > 1e-4  # A alone moves faster
+    state = env.get_state()
+    next_obs = env.step(push)[0]
+    assert oracle_reward(scratch, state, push, next_obs, 0, 2, elsewhere) == 0.0  # block 2 is not involved
+
+
+def test_intervene_leaves_the_original_snapshot_untouched():
+    env, _ = stacked_pair_env()
+    state = env.get_state()
+    moved = env.intervene(state, 1, np.array([2.0, 2.0, 0, 0, 0, 0]))
+    assert state["support"][0] == 1 and moved["support"][0] == -1
+    np.testing.assert_allclose(moved["xy"][1], [2.0, 2.0])
+    assert not np.allclose(state["xy"][1], [2.0, 2.0])

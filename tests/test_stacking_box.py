@@ -278,3 +278,15 @@ def test_object_size_scales_the_boxes(object_size):
 def test_bad_object_size(object_size):
     with pytest.raises(ValueError, match="object_size"):
         gym.make("coil/StackingBox-v0", object_size=object_size)
+
+
+def test_a_snapshot_with_a_stack_restores_into_a_fresh_env():
+    env, obs, _ = make([[0.0, 0.0], [1.2, 0.0]], agent=[0.0, 0.0])
+    carry(env, 0, 1)
+    state = env.get_state()
+    fresh = gym.make("coil/StackingBox-v0", num_objects=2).unwrapped
+    fresh.set_state(state)  # never reset: set_state alone must build the world
+    for _ in range(3):
+        a = act(0.4, 0.1, 1.0)
+        np.testing.assert_allclose(fresh.step(a)[0]["objects"], env.step(a)[0]["objects"], atol=1e-6)
+    assert fresh._support[0] == 1 and not fresh._boxes[0].active

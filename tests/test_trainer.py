@@ -39,7 +39,7 @@ def test_a_run_writes_its_config_metrics_and_checkpoint(tmp_path):
     assert state["step"] == 240 and state["agent"]["updates"] == 240 - 60
 
 
-@pytest.mark.parametrize("method", ["coil-sf", "sparse-gt", "rnd"])
+@pytest.mark.parametrize("method", ["coil-sf", "sparse-gt", "rnd", "oracle"])
 def test_every_kind_of_reward_trains(tmp_path, method):
     assert train(tiny(tmp_path / method, method=method, steps=120))["step"] == 120
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
-METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "extrinsic")
+METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "oracle", "extrinsic")
 """The rewards a run can optimise (see ``coil.rewards``)."""
 
 

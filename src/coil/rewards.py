@@ -5,6 +5,7 @@ learn their models.
   reward after it): ||o_A' - f(s~, a)||^2, with s~ the state whose o_B is a counterfactual sample.
 - COIL-SF, "... with Counterfactual Successor Features" (eqs. 2-5): ||Psi_A(s, a) - Psi_A(s~, a)||^2,
   Psi_A learned by TD with cumulant phi(o_A) = o_A under the current goal-conditioned policy.
+- The simulator oracle: the same counterfactual, computed exactly by the simulator (an upper bound).
 - Baselines ("Baselines"): Sparse-GT (the env's reward), Forward-Curiosity ||o_A' - f(s, a)||^2,
   SID ||Psi(s') - Psi(s)||^2 (successor feature control, Zhang et al. 2019), RND
   ||f_random(o_A') - f(o_A')||^2 (Burda et al. 2019); and ``extrinsic`` for ordinary tasks.
@@ -103,6 +104,20 @@ def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
         obs.agent.repeat_interleave(k, 0),  # (B*K, Da)
         obs.goal.repeat_interleave(k, 0),  # (B*K, 2)
     )
+
+
+def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray) -> float:
+    """The simulator's counterfactual reward (the ground truth the learned rewards estimate):
+    from snapshot ``state``, put B at each of the K object rows ``o_b_cf`` (K, D), step a scratch
+    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2."""
+    env = scratch_env.unwrapped
+    o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)
+    total = 0.0
+    for row in o_b_cf:
+        env.set_state(env.intervene(state, b, row))
+        obs_cf = env.step(action)[0]
+        total += float(((o_a_next - obs_cf["objects"][a]) ** 2).sum())
+    return total / len(o_b_cf)
 
 
 class RewardModule(nn.Module):
@@ -218,6 +233,14 @@ class SuccessorReward(RewardModule):
         return coil_sf_reward(psi, psi_cf)
 
 
+class Oracle(RewardModule):
+    """The simulator oracle: the exact counterfactual reward, computed when the transition was
+    collected (see :func:`oracle_reward`) and stored with it. An upper bound for the learned ones."""
+
+    def raw(self, batch):
+        return batch.extras["oracle"]
+
+
 class RND(RewardModule):
     """Random network distillation on o_A': a fixed random network and a predictor of it."""
 
@@ -250,4 +273,6 @@ def make_reward(method: str, dims, action_dim: int, buffer: ReplayBuffer, policy
         return SuccessorReward(dims, action_dim, buffer, policy, net, config, counterfactual=method == "coil-sf", rng=rng)
     if method == "rnd":
         return RND(dims[1], net, config)
+    if method == "oracle":
+        return Oracle(config)
     raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")

@@ -20,7 +20,7 @@ import torch
 import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer
 from coil.config import RunConfig
-from coil.rewards import make_reward
+from coil.rewards import make_reward, oracle_reward
 from coil.sac import SAC
 
 log = logging.getLogger(__name__)
@@ -70,7 +70,10 @@ class Run:
         self.env = make_env(c.train)
         self.eval_env = make_env(c.train)
         self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed)
-        self.buffer = ReplayBuffer.for_spaces(self.env.observation_space, self.env.action_space, c.buffer, device=c.sac.device)
+        self.oracle = c.train.method == "oracle"
+        extras = {"oracle": ((), np.float32)} if self.oracle else None
+        self.buffer = ReplayBuffer.for_spaces(self.env.observation_space, self.env.action_space, c.buffer, extras=extras, device=c.sac.device)
+        self.scratch_env = make_env(c.train) if self.oracle else None  # replays interventions
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
         self.reward.to(self.agent.device)
         self.rng = np.random.default_rng(c.train.seed)
@@ -164,8 +167,18 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
             action = env.action_space.sample()
         else:
             action = agent.act(obs)
+        state = env.unwrapped.get_state() if run.oracle else None
         next_obs, r, terminated, truncated, _ = env.step(action)
-        buffer.add(obs, action, r, next_obs, terminated)
+        extras = None
+        if run.oracle:
+            k = c.reward.counterfactuals
+            if len(buffer):  # in-distribution states of B, as the learned rewards use
+                rows = buffer.sample_object_states((k,), run.rng).cpu().numpy()  # (K, D)
+            else:
+                rows = obs["objects"][run.rng.integers(0, len(obs["objects"]), k)]
+            a_idx, b_idx = (int(g) for g in obs["goal"])
+            extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows)}
+        buffer.add(obs, action, r, next_obs, terminated, extras)
         obs = env.reset()[0] if terminated or truncated else next_obs  # a new goal every episode
         run.step += 1
 

@@ -44,6 +44,10 @@ class ObjectEnv(gym.Env):
     def _draw(self, canvas: rendering.Canvas) -> None:
         raise NotImplementedError
 
+    def intervene(self, state: dict[str, Any], index: int, row) -> dict[str, Any]:
+        """A copy of snapshot ``state`` with object ``index`` set to observation row ``row``."""
+        raise NotImplementedError
+
     def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The ``reset(options={"layout": ...})`` that puts the objects and agent where ``obs``
         shows them: observations and layouts share one unit, the world unit."""

@@ -518,6 +518,20 @@ class MagneticBlocksEnv(ObjectEnv):
         self._read_bodies()
         self._events_changed()
 
+    def intervene(self, state: dict[str, Any], index: int, row) -> dict[str, Any]:
+        """The snapshot ``state`` with block ``index`` moved to where observation row ``row``
+        (x, y, cos, sin, vx, vy, omega, ...) puts it, with that velocity: its magnet welds and
+        connections are cut, and if the agent held it the grab is released. This is the
+        counterfactual "had B been elsewhere" of the simulator oracle."""
+        x, y, c, s_, vx, vy, w = (float(v) for v in row[:7])
+        bodies = np.array(state["bodies"], dtype=np.float64)
+        bodies[index] = (x, y, math.atan2(s_, c), vx, vy, w)
+        connected = np.array(state["connected"], dtype=bool)
+        connected[index, :] = connected[:, index] = False
+        joints = [j for j in state["joints"] if index not in (j[0], j[1])]
+        held = -1 if state["held"] == index else state["held"]
+        return {**state, "bodies": bodies, "connected": connected, "joints": joints, "held": held}
+
     # ----- rendering -------------------------------------------------------------------------
 
     def _draw(self, canvas: rendering.Canvas) -> None:

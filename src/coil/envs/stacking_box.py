@@ -195,7 +195,7 @@ class StackingBoxEnv(ObjectEnv):
         self._agent_vel = (0.0, 0.0)
 
     def _on_floor(self, i: int) -> bool:
-        return self._support[i] < 0 and i != self._held
+        return bool(self._support[i] < 0) and i != self._held
 
     def _sync_bodies(self) -> None:
         """Write the bookkeeping into Box2D: floor boxes are simulated, lifted ones are not."""
@@ -452,6 +452,23 @@ class StackingBoxEnv(ObjectEnv):
         self._agent_xy = tuple(state["agent_xy"])
         self._agent_vel = tuple(state["agent_vel"])
         self._sync_bodies()
+
+    def intervene(self, state: dict[str, Any], index: int, row) -> dict[str, Any]:
+        """The snapshot ``state`` with box ``index`` moved to where observation row ``row``
+        (x, y, z, vx, vy, held) puts it: on the floor at (x, y) with that velocity. A held box is
+        let go; the box that rested on it drops to the floor where it is (with what it carries).
+        This is the counterfactual "had B been elsewhere" of the simulator oracle."""
+        state = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in state.items()}
+        lim = ARENA_HALF - self.half
+        state["xy"][index] = np.clip(np.asarray(row[:2], dtype=np.float64), -lim, lim)
+        state["vel"][index] = np.asarray(row[3:5], dtype=np.float64)
+        state["support"][index] = -1
+        state["support"][state["support"] == index] = -1
+        if state["held"] == index:
+            state["held"], state["touching"] = -1, ()
+        elif state["held"] >= 0:
+            state["touching"] = tuple(k for k in state["touching"] if k != index)
+        return state
 
     # ----- rendering -------------------------------------------------------------------------
 
