@@ -197,3 +197,18 @@ def test_intervene_leaves_the_original_snapshot_untouched():
     assert state["support"][0] == 1 and moved["support"][0] == -1
     np.testing.assert_allclose(moved["xy"][1], [2.0, 2.0])
     assert not np.allclose(state["xy"][1], [2.0, 2.0])
+
+
+def test_spearman_matches_a_direct_computation():
+    from coil.rewards import spearman
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=200)
+    y = x + rng.normal(size=200)
+    # without ties, Spearman is Pearson on the ranks
+    rx, ry = np.argsort(np.argsort(x)), np.argsort(np.argsort(y))
+    assert spearman(x, y) == pytest.approx(np.corrcoef(rx, ry)[0, 1], abs=1e-12)
+    assert spearman(x, x**3) == pytest.approx(1.0) and spearman(x, -x) == pytest.approx(-1.0)
+    # ties share their average rank: a constant against anything has no correlation
+    assert spearman(np.zeros(10), np.arange(10)) == 0.0
+    assert spearman([0, 0, 1, 1], [0, 0, 1, 1]) == pytest.approx(1.0)

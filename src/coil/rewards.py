@@ -67,6 +67,24 @@ def sf_td_target(phi: torch.Tensor, psi_next: torch.Tensor, done: torch.Tensor, 
     return phi + gamma * (1.0 - done).unsqueeze(-1) * psi_next
 
 
+def spearman(x, y) -> float:
+    """Spearman rank correlation (average ranks for ties): how well a learned reward orders
+    transitions the way the oracle does."""
+    def ranks(v):
+        v = np.asarray(v, dtype=np.float64)
+        order = np.argsort(v, kind="mergesort")
+        r = np.empty(len(v))
+        r[order] = np.arange(len(v))
+        _, inverse, counts = np.unique(v, return_inverse=True, return_counts=True)
+        sums = np.bincount(inverse, weights=r)
+        return (sums / counts)[inverse]  # every tied value gets the mean of its ranks
+
+    rx, ry = ranks(x), ranks(y)
+    rx, ry = rx - rx.mean(), ry - ry.mean()
+    denom = np.sqrt((rx**2).sum() * (ry**2).sum())
+    return float((rx * ry).sum() / denom) if denom > 0 else 0.0
+
+
 class RunningScale(nn.Module):
     """Divides rewards by a running root-mean-square, so every method's reward is of order 1 and
     one set of SAC settings serves all of them."""
@@ -104,6 +122,14 @@ def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
         obs.agent.repeat_interleave(k, 0),  # (B*K, Da)
         obs.goal.repeat_interleave(k, 0),  # (B*K, 2)
     )
+
+
+def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.Generator) -> np.ndarray:
+    """K states for B, for the oracle: from the buffer (in distribution, as the learned rewards
+    draw them), or from the current observation's objects while the buffer is empty. (K, D)"""
+    if len(buffer):
+        return buffer.sample_object_states((k,), rng).cpu().numpy()
+    return np.asarray(obs["objects"])[rng.integers(0, len(obs["objects"]), k)]
 
 
 def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray) -> float:

@@ -20,7 +20,7 @@ import torch
 import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer
 from coil.config import RunConfig
-from coil.rewards import make_reward, oracle_reward
+from coil.rewards import counterfactual_rows, make_reward, oracle_reward
 from coil.sac import SAC
 
 log = logging.getLogger(__name__)
@@ -171,11 +171,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         next_obs, r, terminated, truncated, _ = env.step(action)
         extras = None
         if run.oracle:
-            k = c.reward.counterfactuals
-            if len(buffer):  # in-distribution states of B, as the learned rewards use
-                rows = buffer.sample_object_states((k,), run.rng).cpu().numpy()  # (K, D)
-            else:
-                rows = obs["objects"][run.rng.integers(0, len(obs["objects"]), k)]
+            rows = counterfactual_rows(buffer, obs, c.reward.counterfactuals, run.rng)  # (K, D)
             a_idx, b_idx = (int(g) for g in obs["goal"])
             extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows)}
         buffer.add(obs, action, r, next_obs, terminated, extras)

@@ -1,0 +1,101 @@
+"""How well each learned reward orders transitions the way the simulator oracle does.
+
+Transitions are collected on Stacking Box (3 objects) by a mixture of the scripted pilot (with
+noise) and random play, so that stacking happens; for every transition the oracle's exact
+counterfactual reward is computed through get_state/set_state. Each learned reward's model is
+fitted on a training set with SAC's (untrained) policy for the successor features; then the
+Spearman rank correlation between its reward and the oracle's is measured on held-out
+transitions, over all of them and separately on the transitions where A is put on B. Usage::
+
+    python benchmarks/reward_vs_oracle.py [--train 20000] [--test 5000] [--updates 3000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import coil  # noqa: F401
+from coil.buffer import ReplayBuffer
+from coil.config import BufferConfig, NetConfig, RewardConfig, SACConfig
+from coil.envs.pilots import stacking_pilot
+from coil.rewards import counterfactual_rows, make_reward, oracle_reward, spearman
+from coil.sac import SAC
+
+RESULTS = Path(__file__).parent / "results"
+LEARNED = ("coil-forward", "forward-curiosity", "coil-sf", "sid", "rnd")
+
+
+def collect(steps: int, seed: int, k: int) -> ReplayBuffer:
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    buf = ReplayBuffer.for_spaces(
+        env.observation_space, env.action_space, BufferConfig(capacity=steps), extras={"oracle": ((), np.float32), "stacked": ((), np.bool_)}
+    )
+    rng = np.random.default_rng(seed)
+    obs, info = env.reset(seed=seed)
+    use_pilot = True
+    for _ in range(steps):
+        action = stacking_pilot(obs) + rng.normal(0, 0.3, 3) if use_pilot else rng.uniform(-1, 1, 3)
+        action = np.clip(action, -1, 1).astype(np.float32)
+        state = env.unwrapped.get_state()
+        next_obs, r, term, trunc, next_info = env.step(action)
+        rows = counterfactual_rows(buf, obs, k, rng)
+        a, b = (int(g) for g in obs["goal"])
+        extras = {
+            "oracle": oracle_reward(scratch, state, action, next_obs, a, b, rows),
+            "stacked": bool(next_info["is_success"] and not info["is_success"]),
+        }
+        buf.add(obs, action, r, next_obs, term, extras)
+        obs, info = next_obs, next_info
+        if trunc:
+            obs, info = env.reset()
+            use_pilot = rng.random() < 0.6
+    return buf
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--train", type=int, default=20_000, help="training transitions")
+    parser.add_argument("--test", type=int, default=5_000, help="held-out transitions")
+    parser.add_argument("--updates", type=int, default=3_000, help="gradient steps of each reward's model")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    config = RewardConfig(normalize=False)
+    train, test = collect(args.train, args.seed, config.counterfactuals), collect(args.test, args.seed + 1, config.counterfactuals)
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(), seed=args.seed)
+    held_out = test.sample(len(test), np.random.default_rng(0))
+    oracle, stacked = held_out.extras["oracle"].numpy(), held_out.extras["stacked"].numpy()
+    results = {}
+    for method in LEARNED:
+        reward = make_reward(method, agent.dims, agent.action_dim, train, agent.policy, NetConfig(), config, seed=args.seed)
+        rng = np.random.default_rng(args.seed)
+        for _ in range(args.updates):
+            reward.update(train.sample(256, rng))
+        r = reward(held_out).numpy()
+        results[method] = {
+            "spearman_all": round(spearman(r, oracle), 3),
+            "mean_reward_stacking_over_other": round(float(r[stacked].mean() / max(r[~stacked].mean(), 1e-12)), 2),
+        }
+        print(method, results[method], flush=True)
+    out = {
+        "command": f"python benchmarks/reward_vs_oracle.py --train {args.train} --test {args.test} --updates {args.updates} --seed {args.seed}",
+        "held_out_transitions": len(test),
+        "stacking_transitions_held_out": int(stacked.sum()),
+        "oracle_mean_reward_stacking_over_other": round(float(oracle[stacked].mean() / max(oracle[~stacked].mean(), 1e-12)), 2),
+        "rewards": results,
+    }
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "reward_vs_oracle.json").write_text(json.dumps(out, indent=2) + "\n")
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
