@@ -28,7 +28,7 @@ log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"
 METRICS = "metrics.csv"
 CONFIG = "config.json"
-METRIC_COLUMNS = ("step", "success_rate", "interaction_fraction", "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s")
+METRIC_COLUMNS = ("step", "success_rate", "interaction_fraction", "holding_a_fraction", "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s")
 
 
 def make_env(train, num_objects: int | None = None, object_scale: float | None = None) -> gym.Env:
@@ -45,20 +45,27 @@ def make_env(train, num_objects: int | None = None, object_scale: float | None =
 
 def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = 10_000) -> dict[str, float]:
     """Deterministic policy on ``episodes`` episodes with random goals (the same ones every time):
-    an episode succeeds if the goal interaction happens at any step."""
-    successes, in_interaction, steps = 0, 0, 0
+    an episode succeeds if the goal interaction happens at any step. Also the fractions of steps
+    in interaction and holding A (the first half of every skill, a sign of progress)."""
+    successes, in_interaction, holding_a, steps = 0, 0, 0, 0
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
         done, hit = False, False
         while not done:
+            goal_a = int(obs["goal"][0]) if isinstance(obs, dict) else None
             obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
             success = bool(info.get("is_success", False))
             hit |= success
             in_interaction += success
+            holding_a += goal_a is not None and info.get("held") == goal_a
             steps += 1
             done = terminated or truncated
         successes += hit
-    return {"success_rate": successes / episodes, "interaction_fraction": in_interaction / max(steps, 1)}
+    return {
+        "success_rate": successes / episodes,
+        "interaction_fraction": in_interaction / max(steps, 1),
+        "holding_a_fraction": holding_a / max(steps, 1),
+    }
 
 
 class Run:
