@@ -59,6 +59,17 @@ def test_resume_continues_where_the_run_stopped(tmp_path):
     assert state["buffer"]["size"] == 240  # and so did the saved replay buffer
 
 
+def test_a_moved_run_directory_resumes_where_it_now_is(tmp_path):
+    train(tiny(tmp_path / "old", steps=120))
+    (tmp_path / "old").rename(tmp_path / "new")
+    config = json.loads((tmp_path / "new" / "config.json").read_text())
+    config["train"]["steps"] = 240
+    (tmp_path / "new" / "config.json").write_text(json.dumps(config))
+    assert train(tiny(tmp_path / "new"), resume=True)["out"] == str(tmp_path / "new")
+    assert [int(r["step"]) for r in metrics(tmp_path / "new")] == [120, 240]
+    assert not (tmp_path / "old").exists()
+
+
 def test_a_truncated_or_foreign_checkpoint_is_a_clear_error(tmp_path):
     train(tiny(tmp_path / "run", steps=120))
     path = tmp_path / "run" / CHECKPOINT

@@ -97,6 +97,7 @@ def train_command(args: argparse.Namespace) -> dict:
         if any("." in k for k in vars(args)) or args.env_id:
             raise ValueError("--resume continues a run with its own config.json; give no other options")
         config = read_config(Path(args.resume))
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, out=args.resume))
     else:
         config = config_from_args(args)
     result = train(config, resume=bool(args.resume), progress=not args.quiet)

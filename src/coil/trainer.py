@@ -8,6 +8,7 @@ policy (SAC) on the sampled batch; evaluate, log, checkpoint and resume.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import logging
 import time
@@ -147,8 +148,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
     With ``resume=True`` the run in ``config.train.out`` continues from its checkpoint (its
     config.json wins over ``config``)."""
     out = Path(config.train.out)
-    if resume:
+    if resume:  # the directory's own config.json, wherever the directory has been moved to
         config = read_config(out)
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, out=str(out)))
     out.mkdir(parents=True, exist_ok=True)
     run = Run(config)
     c = config
