@@ -187,7 +187,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         obs = env.reset()[0] if terminated or truncated else next_obs  # a new goal every episode
         run.step += 1
 
-        if run.step > c.sac.warmup_steps and len(buffer) >= c.sac.batch_size:
+        # learning starts after the warm-up, and (after a resume without the saved buffer) once the
+        # buffer again holds as many transitions as the warm-up collects
+        if run.step > c.sac.warmup_steps and len(buffer) >= max(c.sac.batch_size, c.sac.warmup_steps):
             run.update_credit += c.sac.updates_per_step
             while run.update_credit >= 1.0:
                 batch = buffer.sample(c.sac.batch_size, run.rng)
