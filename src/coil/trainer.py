@@ -157,6 +157,13 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
     if resume and (out / CHECKPOINT).exists():
         run.load_state_dict(load_checkpoint(out / CHECKPOINT))
         log.info("resumed %s at step %d", out, run.step)
+        with (out / METRICS).open() as f:
+            rows = list(csv.DictReader(f))
+        if rows and tuple(rows[0]) != METRIC_COLUMNS:  # written by an older coil: same rows, new columns
+            with (out / METRICS).open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, restval="", extrasaction="ignore")
+                writer.writeheader()
+                writer.writerows(rows)
     else:
         (out / CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
         with (out / METRICS).open("w", newline="") as f:
