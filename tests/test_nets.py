@@ -9,7 +9,8 @@ from torch.distributions import Normal, TransformedDistribution
 from torch.distributions.transforms import TanhTransform
 
 from coil.config import NetConfig
-from coil.nets import Actor, FlatEncoder, ForwardModel, Obs, SetEncoder, SuccessorFeatures, TwinCritic, squashed_gaussian_log_prob
+from coil.buffer import Obs
+from coil.nets import Actor, FlatEncoder, ForwardModel, SetEncoder, SuccessorFeatures, TwinCritic, squashed_gaussian_log_prob
 
 D, DA, ACT = 9, 8, 4
 CFG = NetConfig(hidden=32, heads=4, attention_layers=2, mlp_layers=2)

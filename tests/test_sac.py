@@ -62,7 +62,7 @@ def test_critic_learns_a_known_reward_with_no_bootstrapping():
     batch = buf.sample(512, rng)
     unit = batch._replace(action=agent.to_unit_action(batch.action))
     with torch.no_grad():
-        q1, q2 = agent.critic((unit.objects, unit.agent, unit.goal), unit.action)
+        q1, q2 = agent.critic(unit.obs, unit.action)
     target = reward_fn(batch)
     assert torch.mean((q1 - target) ** 2) < 0.02 * target.var()
     assert torch.mean((q2 - target) ** 2) < 0.02 * target.var()

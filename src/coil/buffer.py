@@ -15,6 +15,14 @@ import torch
 from coil.config import BufferConfig
 
 
+class Obs(NamedTuple):
+    """A batch of factored observations as tensors: what every network reads."""
+
+    objects: torch.Tensor  # (B, N, D)
+    agent: torch.Tensor  # (B, Da); (B, 0) for plain observations
+    goal: torch.Tensor  # (B, 2) int64: the indices of A and B
+
+
 class Batch(NamedTuple):
     """A batch of transitions as tensors; object observations are (B, N, D)."""
 
@@ -27,6 +35,14 @@ class Batch(NamedTuple):
     next_agent: torch.Tensor  # (B, Da)
     done: torch.Tensor  # (B,) 1.0 where the episode terminated (not truncated): no bootstrap
     extras: dict[str, torch.Tensor]  # per-transition info kept for analysis, e.g. state labels
+
+    @property
+    def obs(self) -> Obs:
+        return Obs(self.objects, self.agent, self.goal)
+
+    @property
+    def next_obs(self) -> Obs:
+        return Obs(self.next_objects, self.next_agent, self.goal)
 
 
 def factored(obs) -> dict[str, np.ndarray]:

@@ -11,23 +11,14 @@ MLP encoders stand in for ordinary Box-observation environments.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from coil.buffer import Obs
 from coil.config import NetConfig
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
-
-
-class Obs(NamedTuple):
-    """A batch of factored observations as tensors."""
-
-    objects: torch.Tensor  # (B, N, D)
-    agent: torch.Tensor  # (B, Da); (B, 0) for plain observations
-    goal: torch.Tensor  # (B, 2) int64: the indices of A and B
 
 
 def mlp(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:

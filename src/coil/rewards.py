@@ -24,9 +24,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from coil.buffer import Batch, ReplayBuffer
+from coil.buffer import Batch, Obs, ReplayBuffer
 from coil.config import METHODS, NetConfig, RewardConfig
-from coil.nets import ForwardModel, Obs, SuccessorFeatures, make_encoder, mlp
+from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp
 
 # ----- pure functions ------------------------------------------------------------------------
 
@@ -104,14 +104,6 @@ class RunningScale(nn.Module):
 
 
 # ----- the modules ---------------------------------------------------------------------------
-
-
-def _obs(batch: Batch) -> Obs:
-    return Obs(batch.objects, batch.agent, batch.goal)
-
-
-def _next_obs(batch: Batch) -> Obs:
-    return Obs(batch.next_objects, batch.next_agent, batch.goal)
 
 
 def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
@@ -201,15 +193,15 @@ class ForwardReward(RewardModule):
 
     def loss(self, batch):
         o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
-        return ((self.model(_obs(batch), batch.action) - o_a_next) ** 2).sum(-1).mean()
+        return ((self.model(batch.obs, batch.action) - o_a_next) ** 2).sum(-1).mean()
 
     def raw(self, batch):
         o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
         if not self.counterfactual:
-            return prediction_error(o_a_next, self.model(_obs(batch), batch.action))
+            return prediction_error(o_a_next, self.model(batch.obs, batch.action))
         k = self.config.counterfactuals
         o_b_cf = self.buffer.counterfactual(gather_object(batch.objects, batch.goal[:, 1]), k, self.rng)  # (B, K, D)
-        obs_cf = _repeat_obs(_obs(batch), intervene(batch.objects, batch.goal[:, 1], o_b_cf))
+        obs_cf = _repeat_obs(batch.obs, intervene(batch.objects, batch.goal[:, 1], o_b_cf))
         pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
         return coil_forward_reward(o_a_next, pred_cf)
 
@@ -235,10 +227,10 @@ class SuccessorReward(RewardModule):
     def loss(self, batch):
         phi = gather_object(batch.objects, batch.goal[:, 0])  # (B, D): the cumulant phi(o_A) = o_A
         with torch.no_grad():
-            next_obs = _next_obs(batch)
+            next_obs = batch.next_obs
             a_next = self._action(self.policy(next_obs))  # a' ~ pi(. | s', g)
             target = sf_td_target(phi, self.psi_target(next_obs, a_next), batch.done, self.config.sf_gamma)
-        loss = ((self.psi(_obs(batch), self._action(batch.action)) - target) ** 2).sum(-1).mean()
+        loss = ((self.psi(batch.obs, self._action(batch.action)) - target) ** 2).sum(-1).mean()
         return loss
 
     def update(self, batch):
@@ -248,10 +240,10 @@ class SuccessorReward(RewardModule):
         return metrics
 
     def raw(self, batch):
-        obs, action = _obs(batch), self._action(batch.action)
+        obs, action = batch.obs, self._action(batch.action)
         psi = self.psi(obs, action)  # (B, d)
         if not self.counterfactual:
-            return prediction_error(self.psi(_next_obs(batch), action), psi)
+            return prediction_error(self.psi(batch.next_obs, action), psi)
         k = self.config.counterfactuals
         o_b_cf = self.buffer.counterfactual(gather_object(batch.objects, batch.goal[:, 1]), k, self.rng)  # (B, K, D)
         obs_cf = _repeat_obs(obs, intervene(batch.objects, batch.goal[:, 1], o_b_cf))

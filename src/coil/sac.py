@@ -19,9 +19,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from coil.buffer import Batch, factored
+from coil.buffer import Batch, Obs, factored
 from coil.config import NetConfig, SACConfig
-from coil.nets import Actor, Obs, TwinCritic, make_encoder
+from coil.nets import Actor, TwinCritic, make_encoder
 
 RewardFn = Callable[[Batch], torch.Tensor]
 
@@ -36,14 +36,6 @@ def observation_dims(observation_space) -> tuple[str, tuple[int, int, int]]:
     raise ValueError(f"coil's SAC takes coil Dict observations or a Box, got {observation_space}")
 
 
-def batch_obs(batch: Batch) -> Obs:
-    return Obs(batch.objects, batch.agent, batch.goal)
-
-
-def batch_next_obs(batch: Batch) -> Obs:
-    return Obs(batch.next_objects, batch.next_agent, batch.goal)
-
-
 def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: float) -> None:
     """target <- (1 - tau) * target + tau * params, for all tensors at once."""
     with torch.no_grad():
@@ -55,11 +47,11 @@ def compute_loss_q(critic, critic_target, actor, batch: Batch, reward: torch.Ten
 
     Returns the loss, the (detached) state features the critic computed, and diagnostics."""
     with torch.no_grad():
-        next_obs = batch_next_obs(batch)
+        next_obs = batch.next_obs
         a_next, logp_next = actor(critic.encoder(next_obs), generator=generator)  # (B, A), (B,)
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
         target = reward + gamma * (1.0 - batch.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
-    features = critic.encoder(batch_obs(batch))  # (B, F)
+    features = critic.encoder(batch.obs)  # (B, F)
     q1, q2 = critic.heads(features, batch.action)
     loss = 0.5 * ((q1 - target) ** 2).mean() + 0.5 * ((q2 - target) ** 2).mean()
     return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
