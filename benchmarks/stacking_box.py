@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coil.cli import plot_runs
+
 RESULTS = Path(__file__).parent / "results"
 RUNS = RESULTS / "stacking_box_runs"
 COIL_METHODS = ("coil-forward", "coil-sf")
@@ -136,31 +138,8 @@ def report() -> None:
     )
     print("\n".join(lines))
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    objects = sorted({n for n, _ in curves})
-    fig, axes = plt.subplots(1, len(objects), figsize=(6.5 * len(objects), 4), squeeze=False)
-    for ax, n in zip(axes[0], objects):
-        for (m_n, method), seeds in sorted(curves.items()):
-            if m_n != n:
-                continue
-            length = min(len(c) for c in seeds.values())
-            steps = np.array([s for s, _ in next(iter(seeds.values()))[:length]])
-            values = np.array([[v for _, v in c[:length]] for c in seeds.values()])
-            line = ax.plot(steps, values.mean(0), label=f"{method} ({len(seeds)} seeds)")[0]
-            if len(seeds) > 1:
-                ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.15)
-        ax.set_title(f"Stacking Box, {n} objects")
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("evaluation success rate")
-        ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(RESULTS / "stacking_box.png", dpi=120)
+    # one curve per method and number of objects: mean over seeds, band from lowest to highest
+    plot_runs(sorted(p for p in RUNS.glob("*obj-*-s*") if (p / "metrics.csv").exists()), RESULTS / "stacking_box.png")
 
 
 def main() -> None:
