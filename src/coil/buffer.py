@@ -63,6 +63,9 @@ class ReplayBuffer:
     agent and goal (see :meth:`for_spaces`).
     """
 
+    ARRAYS = ("objects", "next_objects", "agent", "next_agent", "goal", "action", "reward", "done")
+    """The stored arrays, one row per transition (``extras`` come on top)."""
+
     def __init__(
         self,
         num_objects: int,
@@ -94,8 +97,8 @@ class ReplayBuffer:
     @property
     def nbytes(self) -> int:
         """Memory held by the stored arrays (allocated for the full capacity)."""
-        arrays = [self.objects, self.next_objects, self.agent, self.next_agent, self.goal, self.action, self.reward, self.done]
-        return sum(a.nbytes for a in arrays + list(self.extras.values()))
+        arrays = [getattr(self, name) for name in self.ARRAYS] + list(self.extras.values())
+        return sum(a.nbytes for a in arrays)
 
     def add(self, obs: dict, action, reward: float, next_obs: dict, terminated: bool, extras: dict | None = None) -> None:
         """Store one transition; ``obs`` and ``next_obs`` are the env's observations."""

@@ -69,7 +69,7 @@ def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entro
     return -(log_alpha * (logp + target_entropy)).mean()
 
 
-def _adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
+def _adam(params, lr: float) -> torch.optim.Adam:
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError):  # fused kernels missing for this device or build
@@ -106,9 +106,9 @@ class SAC:
         self.actor_params = list(self.actor.parameters())
         self.critic_params = list(self.critic.parameters())
         self.target_params = list(self.critic_target.parameters())
-        self.actor_opt = _adam(self.actor_params, config.lr_actor, self.device)
-        self.critic_opt = _adam(self.critic_params, config.lr_critic, self.device)
-        self.alpha_opt = _adam([self.log_alpha], config.lr_alpha, self.device)
+        self.actor_opt = _adam(self.actor_params, config.lr_actor)
+        self.critic_opt = _adam(self.critic_params, config.lr_critic)
+        self.alpha_opt = _adam([self.log_alpha], config.lr_alpha)
         self.updates = 0
 
     @property

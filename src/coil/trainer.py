@@ -103,7 +103,7 @@ class Run:
             state["buffer"] = {
                 "pos": self.buffer.pos,
                 "size": n,
-                **{name: torch.from_numpy(getattr(self.buffer, name)[:n].copy()) for name in ("objects", "next_objects", "agent", "next_agent", "goal", "action", "reward", "done")},
+                **{name: torch.from_numpy(getattr(self.buffer, name)[:n].copy()) for name in ReplayBuffer.ARRAYS},
             }
         return state
 
@@ -117,7 +117,7 @@ class Run:
         self.rng.bit_generator.state = state["rng"]
         if "buffer" in state:
             saved = state["buffer"]
-            for name in ("objects", "next_objects", "agent", "next_agent", "goal", "action", "reward", "done"):
+            for name in ReplayBuffer.ARRAYS:
                 getattr(self.buffer, name)[: saved["size"]] = saved[name].numpy()
             self.buffer.pos, self.buffer.size = int(saved["pos"]), int(saved["size"])
 

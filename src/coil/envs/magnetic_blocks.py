@@ -38,7 +38,8 @@ FRICTION = 0.3
 # Default magnet tolerances; the gap scales with the block size on top of Box2D's polygon skin,
 # which keeps blocks pushed together about 0.015-0.02 apart at every size.
 ANGLE_TOLERANCE = math.radians(10.0)
-GAP_TOLERANCE = 0.025 + 0.1 * BLOCK_HALF  # at object_scale 1; the second term scales
+GAP_SKIN, GAP_PER_HALF = 0.025, 0.1  # default gap: GAP_SKIN + GAP_PER_HALF * half side
+GAP_TOLERANCE = GAP_SKIN + GAP_PER_HALF * BLOCK_HALF  # at object_scale 1
 MIN_EDGE_OVERLAP = 0.5
 LAYOUT_MARGIN = 0.05
 
@@ -148,7 +149,7 @@ class MagneticBlocksEnv(ObjectEnv):
         self.object_scale = float(object_scale)
         self.half = BLOCK_HALF * self.object_scale
         if gap_tolerance is None:
-            gap_tolerance = 0.025 + 0.1 * self.half
+            gap_tolerance = GAP_SKIN + GAP_PER_HALF * self.half
         if not 0.0 <= float(angle_tolerance) <= math.pi / 4:
             raise ValueError(f"angle_tolerance must be in [0, pi/4] radians, got {angle_tolerance!r}")
         if not 0.0 <= float(gap_tolerance) <= self.half:
