@@ -22,9 +22,8 @@ import torch
 
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
-from coil.config import BufferConfig, NetConfig, RewardConfig, SACConfig
-from coil.envs.pilots import stacking_pilot
-from coil.rewards import counterfactual_rows, make_reward, oracle_reward, spearman
+from coil.config import NetConfig, RewardConfig, SACConfig
+from coil.rewards import make_reward, pilot_play, spearman
 from coil.sac import SAC
 
 RESULTS = Path(__file__).parent / "results"
@@ -32,31 +31,7 @@ LEARNED = ("coil-forward", "forward-curiosity", "coil-sf", "sid", "rnd")
 
 
 def collect(steps: int, seed: int, k: int) -> ReplayBuffer:
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
-    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
-    buf = ReplayBuffer.for_spaces(
-        env.observation_space, env.action_space, BufferConfig(capacity=steps), extras={"oracle": ((), np.float32), "stacked": ((), np.bool_)}
-    )
-    rng = np.random.default_rng(seed)
-    obs, info = env.reset(seed=seed)
-    use_pilot = True
-    for _ in range(steps):
-        action = stacking_pilot(obs) + rng.normal(0, 0.3, 3) if use_pilot else rng.uniform(-1, 1, 3)
-        action = np.clip(action, -1, 1).astype(np.float32)
-        state = env.unwrapped.get_state()
-        next_obs, r, term, trunc, next_info = env.step(action)
-        rows = counterfactual_rows(buf, obs, k, rng)
-        a, b = (int(g) for g in obs["goal"])
-        extras = {
-            "oracle": oracle_reward(scratch, state, action, next_obs, a, b, rows),
-            "stacked": bool(next_info["is_success"] and not info["is_success"]),
-        }
-        buf.add(obs, action, r, next_obs, term, extras)
-        obs, info = next_obs, next_info
-        if trunc:
-            obs, info = env.reset()
-            use_pilot = rng.random() < 0.6
-    return buf
+    return pilot_play(gym.make("coil/StackingBox-v0", num_objects=3), steps, seed, pilot_fraction=0.6, oracle_samples=k)
 
 
 def main() -> None:
@@ -72,7 +47,7 @@ def main() -> None:
     env = gym.make("coil/StackingBox-v0", num_objects=3)
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(), seed=args.seed)
     held_out = test.sample(len(test), np.random.default_rng(0))
-    oracle, stacked = held_out.extras["oracle"].numpy(), held_out.extras["stacked"].numpy()
+    oracle, stacked = held_out.extras["oracle"].numpy(), held_out.extras["onset"].numpy()
     results = {}
     for method in LEARNED:
         reward = make_reward(method, agent.dims, agent.action_dim, train, agent.policy, NetConfig(), config, seed=args.seed)

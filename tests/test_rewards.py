@@ -9,8 +9,7 @@ import pytest
 import torch
 
 import coil  # noqa: F401
-from coil.buffer import ReplayBuffer
-from coil.config import BufferConfig, NetConfig, RewardConfig, SACConfig
+from coil.config import NetConfig, RewardConfig, SACConfig
 from coil.envs.pilots import stacking_pilot
 from coil.rewards import (
     METHODS,
@@ -21,6 +20,7 @@ from coil.rewards import (
     intervene,
     make_reward,
     oracle_reward,
+    pilot_play,
     prediction_error,
     sf_td_target,
 )
@@ -77,24 +77,9 @@ def test_running_scale_brings_rewards_to_unit_rms():
 
 
 def pilot_data(steps: int, num_objects: int = 3, seed: int = 0):
-    """Stacking Box transitions, half from the pilot (so interactions happen), half random."""
+    """Stacking Box transitions, most from the noisy pilot (so interactions happen), some random."""
     env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
-    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras={"stacked": ((), np.bool_)})
-    rng = np.random.default_rng(seed)
-    obs, info = env.reset(seed=seed)
-    use_pilot = True
-    for t in range(steps):
-        a = stacking_pilot(obs) if use_pilot else rng.uniform(-1, 1, 3)
-        if use_pilot:
-            a = a + rng.normal(0, 0.3, 3)
-        nxt, r, te, tr, next_info = env.step(np.clip(a, -1, 1).astype(np.float32))
-        stacked = bool(next_info["is_success"] and not info["is_success"])  # A landed on B now
-        buf.add(obs, np.clip(a, -1, 1), r, nxt, te, {"stacked": stacked})
-        obs, info = nxt, next_info
-        if tr:
-            obs, info = env.reset()
-            use_pilot = rng.random() < 0.7
-    return env, buf
+    return env, pilot_play(env, steps, seed, pilot_fraction=0.7, oracle_samples=0)
 
 
 @pytest.fixture(scope="module")
@@ -129,11 +114,11 @@ def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
     rng = np.random.default_rng(1)
     for _ in range(800):
         reward.update(buf.sample(256, rng))
-    stacked = buf.extras["stacked"][: len(buf)]
+    stacked = buf.extras["onset"][: len(buf)]
     assert stacked.sum() >= 10
     batch = buf.sample(len(buf), np.random.default_rng(2))
     r = reward(batch)
-    events = batch.extras["stacked"]
+    events = batch.extras["onset"]
     assert r[events].mean() > 5 * r[~events].mean()
 
 
@@ -212,3 +197,19 @@ def test_spearman_matches_a_direct_computation():
     # ties share their average rank: a constant against anything has no correlation
     assert spearman(np.zeros(10), np.arange(10)) == 0.0
     assert spearman([0, 0, 1, 1], [0, 0, 1, 1]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "coil/MagneticBlocks-v0"])
+def test_pilot_play_records_interactions_and_their_exact_reward(env_id):
+    env = gym.make(env_id, num_objects=3)
+    buf = pilot_play(env, 450, seed=0, pilot_fraction=1.0, oracle_samples=2)
+    n = len(buf)
+    onset, held_a, oracle = buf.extras["onset"][:n], buf.extras["held_a"][:n], buf.extras["oracle"][:n]
+    assert n == 450 and onset.any() and held_a.any()
+    assert np.isfinite(oracle).all() and (oracle >= 0).all()
+    # an interaction begins where B's whereabouts matter for A: there the exact reward is positive
+    assert (oracle[onset] > 0).all()
+    # the flags agree with the observations: the held flag of A is column 5 (SB) or 7 (MB)
+    goal_a = buf.goal[:n, 0]
+    held_column = {"coil/StackingBox-v0": 5, "coil/MagneticBlocks-v0": 7}[env_id]
+    np.testing.assert_array_equal(held_a, buf.next_objects[np.arange(n), goal_a, held_column] > 0.5)

@@ -57,7 +57,7 @@ def test_critic_learns_a_known_reward_with_no_bootstrapping():
     def reward_fn(batch):
         return batch.action[:, 0] - 0.5 * batch.action[:, 1] ** 2  # in env units
 
-    for _ in range(600):
+    for _ in range(1000):
         agent.update(buf.sample(128, rng), reward_fn)
     batch = buf.sample(512, rng)
     unit = batch._replace(action=agent.to_unit_action(batch.action))

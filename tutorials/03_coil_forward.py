@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -37,10 +39,8 @@ import numpy as np
 import torch
 
 import coil  # noqa: F401
-from coil.buffer import ReplayBuffer
-from coil.config import BufferConfig, NetConfig, RewardConfig
-from coil.envs.pilots import pilot_for
-from coil.rewards import coil_forward_reward, counterfactual_rows, make_reward, oracle_reward, spearman
+from coil.config import NetConfig, RewardConfig
+from coil.rewards import coil_forward_reward, make_reward, pilot_play, spearman
 from coil.sac import observation_dims
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
@@ -52,32 +52,15 @@ torch.set_num_threads(1)
 # ## Data: play that sometimes stacks
 #
 # Random actions almost never stack A on B (tutorial 1), so the data mixes the scripted pilot, with
-# noise, and random play. Each transition also stores the simulator's exact counterfactual reward,
-# for comparison, and whether A was put on B in that step.
+# noise, and random play: `coil.rewards.pilot_play` plays each episode one way or the other. Each
+# transition also stores, in `buffer.extras`, the simulator's exact counterfactual reward
+# (`"oracle"`, for comparison) and whether A was put on B in that step (`"onset"`).
 
 # %%
 env = gym.make("coil/StackingBox-v0", num_objects=3)
-scratch = gym.make("coil/StackingBox-v0", num_objects=3)
-extras = {"oracle": ((), np.float32), "stacked": ((), np.bool_)}
-buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=STEPS), extras=extras)
+buffer = pilot_play(env, STEPS, seed=0, pilot_fraction=0.6, oracle_samples=4)
 rng = np.random.default_rng(0)
-pilot = pilot_for(env)
-obs, info = env.reset(seed=0)
-use_pilot = True
-for _ in range(STEPS):
-    action = pilot(obs) + rng.normal(0, 0.3, 3) if use_pilot else rng.uniform(-1, 1, 3)
-    action = np.clip(action, -1, 1).astype(np.float32)
-    state = env.unwrapped.get_state()
-    next_obs, reward, terminated, truncated, next_info = env.step(action)
-    a, b = (int(g) for g in obs["goal"])
-    rows = counterfactual_rows(buffer, obs, 4, rng)
-    stacked = bool(next_info["is_success"] and not info["is_success"])
-    buffer.add(obs, action, reward, next_obs, terminated, {"oracle": oracle_reward(scratch, state, action, next_obs, a, b, rows), "stacked": stacked})
-    obs, info = next_obs, next_info
-    if truncated:
-        obs, info = env.reset()
-        use_pilot = rng.random() < 0.6
-print(f"{len(buffer)} transitions, {int(buffer.extras['stacked'].sum())} of them put A on B")
+print(f"{len(buffer)} transitions, {int(buffer.extras['onset'].sum())} of them put A on B")
 
 # %% [markdown]
 # ## The reward module
@@ -109,7 +92,7 @@ plt.show()
 batch = buffer.sample(len(buffer), np.random.default_rng(1))
 learned = reward(batch).numpy()
 exact = batch.extras["oracle"].numpy()
-stacked = batch.extras["stacked"].numpy()
+stacked = batch.extras["onset"].numpy()
 fig, ax = plt.subplots(figsize=(5, 4))
 ax.scatter(exact[~stacked], learned[~stacked], s=4, alpha=0.3, label="other steps")
 ax.scatter(exact[stacked], learned[stacked], s=20, color="red", label="A put on B")

@@ -36,10 +36,9 @@ import numpy as np
 import torch
 
 import coil  # noqa: F401
-from coil.buffer import ReplayBuffer
-from coil.config import BufferConfig, NetConfig, RewardConfig
+from coil.config import NetConfig, RewardConfig
 from coil.envs.pilots import pilot_for
-from coil.rewards import counterfactual_rows, make_reward, oracle_reward, sf_td_target, spearman
+from coil.rewards import make_reward, pilot_play, sf_td_target, spearman
 from coil.sac import observation_dims
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
@@ -90,24 +89,14 @@ plt.show()
 #
 # COIL learns $\Psi_A$ with the set-attention network, by TD, under the current policy. Here the
 # policy is the noisy scripted pilot (the skill a learner should end up with), so $\Psi_A$ describes
-# where A goes when someone tries to stack it on B.
+# where A goes when someone tries to stack it on B. `coil.rewards.pilot_play` collects its episodes,
+# with the exact counterfactual reward (`"oracle"`) and whether A is held (`"held_a"`) per step.
 
 # %%
 env = gym.make("coil/StackingBox-v0", num_objects=3)
-scratch = gym.make("coil/StackingBox-v0", num_objects=3)
 pilot = pilot_for(env)
-extras = {"oracle": ((), np.float32), "held_a": ((), np.bool_)}
-buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=STEPS), extras=extras)
+buffer = pilot_play(env, STEPS, seed=0, pilot_fraction=1.0, oracle_samples=4)
 rng = np.random.default_rng(0)
-obs, info = env.reset(seed=0)
-for _ in range(STEPS):
-    action = np.clip(pilot(obs) + rng.normal(0, 0.3, 3), -1, 1).astype(np.float32)
-    state = env.unwrapped.get_state()
-    next_obs, reward, terminated, truncated, info = env.step(action)
-    a, b = (int(g) for g in obs["goal"])
-    rows = counterfactual_rows(buffer, obs, 4, rng)
-    buffer.add(obs, action, reward, next_obs, terminated, {"oracle": oracle_reward(scratch, state, action, next_obs, a, b, rows), "held_a": info["held"] == a})
-    obs = env.reset()[0] if truncated else next_obs
 
 
 def pilot_policy(batch_obs):

@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-
 METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "oracle", "extrinsic")
 """The rewards a run can optimise (see ``coil.rewards``)."""
 
@@ -56,6 +55,9 @@ class NetConfig:
     heads: int = param(4, "attention heads (must divide hidden)", 1, 64, integer=True)
     attention_layers: int = param(1, "attention blocks of the goal queries over the objects", 1, 8, integer=True)
     mlp_layers: int = param(2, "hidden layers of each head (and of the plain MLPs)", 1, 8, integer=True)
+    egocentric: bool = param(
+        True, "also give every object token its x, y relative to the agent's (columns 0-1 of both)", choices=(True, False)
+    )
 
     def __post_init__(self):
         validate(self)
@@ -149,7 +151,7 @@ class RunConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RunConfig":
+    def from_dict(cls, d: dict) -> RunConfig:
         kinds = {"train": TrainConfig, "sac": SACConfig, "net": NetConfig, "buffer": BufferConfig, "reward": RewardConfig}
         unknown = set(d) - set(kinds)
         if unknown:

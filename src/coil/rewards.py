@@ -18,14 +18,16 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
 
 from coil.buffer import Batch, Obs, ReplayBuffer
-from coil.config import METHODS, NetConfig, RewardConfig
+from coil.config import METHODS, BufferConfig, NetConfig, RewardConfig
+from coil.envs.pilots import pilot_for
 from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp
 
 # ----- pure functions ------------------------------------------------------------------------
@@ -136,6 +138,46 @@ def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: i
         obs_cf = env.step(action)[0]
         total += float(((o_a_next - obs_cf["objects"][a]) ** 2).sum())
     return total / len(o_b_cf)
+
+
+def pilot_play(env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, noise: float = 0.3, oracle_samples: int = 4) -> ReplayBuffer:
+    """Transitions in which the goal interaction happens: each episode is played either by the env's
+    scripted pilot with Gaussian action noise (probability ``pilot_fraction``; the first always is)
+    or by uniformly random actions. A new goal every episode, as in training.
+
+    Besides the usual arrays, ``buffer.extras`` holds per transition: ``"oracle"``, the simulator's
+    exact counterfactual reward over ``oracle_samples`` states of B (omitted when 0; it steps a
+    scratch copy of the env that many extra times), ``"onset"``, True on the step where A and B
+    start to interact (A put on B, A connected to B), and ``"held_a"``, True while A is held after
+    the step. The data the tutorials and the reward tests judge learned rewards on."""
+    extras = {"onset": ((), np.bool_), "held_a": ((), np.bool_)}
+    if oracle_samples:
+        extras["oracle"] = ((), np.float32)
+        scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
+    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras)
+    pilot, rng = pilot_for(env), np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    obs, info = env.reset(seed=seed)
+    use_pilot = True
+    for _ in range(steps):
+        if use_pilot:
+            action = pilot(obs) + rng.normal(0.0, noise, low.shape)
+        else:
+            action = rng.uniform(low, high)
+        action = np.clip(action, low, high).astype(np.float32)
+        a, b = (int(g) for g in obs["goal"])
+        state = env.unwrapped.get_state() if oracle_samples else None
+        next_obs, reward, terminated, truncated, next_info = env.step(action)
+        row = {"onset": bool(next_info["is_success"] and not info["is_success"]), "held_a": next_info["held"] == a}
+        if oracle_samples:
+            cf = counterfactual_rows(buffer, obs, oracle_samples, rng)
+            row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf)
+        buffer.add(obs, action, reward, next_obs, terminated, row)
+        obs, info = next_obs, next_info
+        if terminated or truncated:
+            obs, info = env.reset()
+            use_pilot = rng.random() < pilot_fraction
+    return buffer
 
 
 class RewardModule(nn.Module):
