@@ -109,20 +109,15 @@ def train_command(args: argparse.Namespace) -> dict:
 def eval_command(args: argparse.Namespace) -> dict:
     import torch
 
-    from coil.sac import SAC
-    from coil.trainer import CHECKPOINT, evaluate, load_checkpoint, make_env, read_config
+    from coil.trainer import evaluate, load_agent, make_env
 
-    run_dir = Path(args.run_dir)
-    config = read_config(run_dir)
+    agent, config, step = load_agent(Path(args.run_dir))
     torch.set_num_threads(config.train.threads)
     env = make_env(config.train, args.num_objects, args.object_scale)
-    agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=config.train.seed)
-    state = load_checkpoint(run_dir / CHECKPOINT)
-    agent.load_state_dict(state["agent"])
     result = evaluate(agent, env, args.episodes)
     return {
-        "run": str(run_dir),
-        "step": state["step"],
+        "run": str(args.run_dir),
+        "step": step,
         "env": config.train.env_id,
         "num_objects": args.num_objects or config.train.num_objects,
         "object_scale": args.object_scale or config.train.object_scale,

@@ -142,6 +142,19 @@ def read_config(run_dir: Path) -> RunConfig:
     return RunConfig.from_dict(json.loads(path.read_text()))
 
 
+def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
+    """The trained policy of a run directory: the agent with its checkpoint's weights, the run's
+    config and the step the checkpoint was written at."""
+    run_dir = Path(run_dir)
+    config = read_config(run_dir)
+    env = make_env(config.train)
+    agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=config.train.seed)
+    state = load_checkpoint(run_dir / CHECKPOINT)
+    agent.load_state_dict(state["agent"])
+    env.close()
+    return agent, config, int(state["step"])
+
+
 def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 

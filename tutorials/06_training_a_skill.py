@@ -1,0 +1,172 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 6. Training a skill
+#
+# Tutorials 3 and 4 judged COIL's rewards on data from a scripted pilot. Now the agent has to find
+# the interaction by itself. COIL (AAAI-24, "Implementation Details") trains a goal-conditioned
+# SAC policy $\pi(a \mid s, g)$ on the intrinsic reward alone:
+#
+# 1. play with $\pi$, drawing a new goal $g = (A, B)$ every episode, and store the transitions;
+# 2. at every step sample a batch, take one gradient step of the reward's own model (the forward
+#    model $f$ for COIL-Forward), then compute the reward on the batch,
+#    $r = \lVert o_A' - f(\tilde s, a) \rVert^2$ with $o_B$ replaced by $K$ samples from the buffer,
+#    divide it by a running scale, and take one SAC step on it.
+#
+# No reward from the environment is used for learning; the env's success signal ("A rests on B")
+# only scores the evaluations. `coil.train(config)` does all of it (the command `coil train` calls
+# it); this notebook trains COIL-Forward and a curiosity baseline with the same budget, plots their
+# success curves and watches the learned policy.
+
+# %%
+import csv
+import os
+import tempfile
+from pathlib import Path
+
+import gymnasium as gym
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+import coil
+from coil.config import RunConfig, SACConfig, TrainConfig
+from coil.trainer import load_agent
+
+SMOKE = os.environ.get("COIL_SMOKE") == "1"
+OBJECTS = 2
+STEPS = 600 if SMOKE else 40_000  # environment steps per run
+EVAL_EVERY = 300 if SMOKE else 5_000
+EVAL_EPISODES = 2 if SMOKE else 50
+WARMUP = 200 if SMOKE else 1_000
+OUT = Path(tempfile.mkdtemp(prefix="coil-tutorial-")) if SMOKE else Path("runs/tutorial06")
+torch.set_num_threads(1)
+
+# %% [markdown]
+# ## A run's configuration
+#
+# Every setting lives in one frozen dataclass per part (`TrainConfig`, `SACConfig`, `NetConfig`,
+# `BufferConfig`, `RewardConfig`), each field with its help text and allowed range; `coil train`
+# generates its command-line options from them. The training part:
+
+# %%
+for name, field in TrainConfig.__dataclass_fields__.items():
+    print(f"{name:15s} {field.default!s:22s} {field.metadata['help']}")
+
+# %% [markdown]
+# ## Train COIL-Forward
+#
+# Two objects, so that a run takes minutes on a laptop CPU (with three, expect ten times as many
+# steps: see the benchmark at the end). Every `eval_every` steps the deterministic policy plays
+# `eval_episodes` episodes with random goals; an episode succeeds if A ever rests on B. The
+# results go to `OUT/coil-forward/metrics.csv`, next to the run's `config.json` and checkpoint.
+
+
+# %%
+def run(method: str) -> Path:
+    config = RunConfig(
+        train=TrainConfig(
+            method=method, num_objects=OBJECTS, steps=STEPS, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES, out=str(OUT / method)
+        ),
+        sac=SACConfig(warmup_steps=WARMUP),
+    )
+    result = coil.train(config, progress=not SMOKE)
+    print(method, "final success rate:", result["success_rate"])
+    return Path(result["out"])
+
+
+coil_run = run("coil-forward")
+
+# %% [markdown]
+# ## The learning curve
+#
+# Two numbers per evaluation: the success rate, and the fraction of steps in which the agent holds
+# A. The counterfactual reward is large while A is held (B's position then decides where A will
+# land) and largest on the step that puts A on B, so it works as a curriculum: holding A comes
+# first, stacking follows.
+
+
+# %%
+def metrics(run_dir: Path) -> dict[str, np.ndarray]:
+    with (run_dir / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) for r in rows]) for k in ("step", "success_rate", "holding_a_fraction")}
+
+
+m = metrics(coil_run)
+plt.figure(figsize=(6, 3.5))
+plt.plot(m["step"], m["success_rate"], "o-", label="success rate")
+plt.plot(m["step"], m["holding_a_fraction"], "s--", label="fraction of steps holding A")
+plt.xlabel("environment steps")
+plt.ylim(-0.02, 1.02)
+plt.legend()
+plt.title(f"COIL-Forward, Stacking Box, {OBJECTS} objects")
+plt.show()
+
+# %% [markdown]
+# ## Watch the skill
+#
+# `load_agent` rebuilds the policy from the run directory. One episode with the deterministic
+# policy, every ten steps; A is red, B blue, the agent green (filled while it holds a box).
+
+# %%
+agent, config, step = load_agent(coil_run)
+env = gym.make("coil/StackingBox-v0", num_objects=OBJECTS, render_mode="rgb_array")
+obs, info = env.reset(seed=7)
+frames, done, t, first = [env.render()], False, 0, None
+while not done:
+    obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+    done, t = terminated or truncated, t + 1
+    if info["is_success"] and first is None:
+        first = t
+    if t % 10 == 0:
+        frames.append(env.render())
+print(f"goal {tuple(obs['goal'])}, checkpoint of step {step}: A first on B at step {first}")
+fig, axes = plt.subplots(1, len(frames), figsize=(1.6 * len(frames), 1.8))
+for ax, frame in zip(axes, frames):
+    ax.imshow(frame)
+    ax.axis("off")
+plt.show()
+
+# %% [markdown]
+# ## A curiosity baseline with the same budget
+#
+# Forward-Curiosity uses the same forward model, but rewards its prediction error
+# $\lVert o_A' - f(s, a) \rVert^2$: surprise about A, wherever it comes from. Nothing in it points
+# at B, so it has no reason to prefer stacking A on B over any other surprising motion of A.
+
+# %%
+curiosity_run = run("forward-curiosity")
+plt.figure(figsize=(6, 3.5))
+for name, path in (("COIL-Forward", coil_run), ("Forward-Curiosity", curiosity_run)):
+    m = metrics(path)
+    plt.plot(m["step"], m["success_rate"], "o-", label=name)
+plt.xlabel("environment steps")
+plt.ylabel("evaluation success rate")
+plt.ylim(-0.02, 1.02)
+plt.legend()
+plt.show()
+
+# %% [markdown]
+# One run of each is an anecdote: evaluations swing by 0.2 between checkpoints, and seeds differ.
+# The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
+# objects with several seeds; its committed figure, if you have the repository:
+
+# %%
+figure = Path("../benchmarks/results/stacking_box.png")
+if figure.exists():
+    plt.figure(figsize=(8, 5))
+    plt.imshow(plt.imread(figure))
+    plt.axis("off")
+    plt.show()
