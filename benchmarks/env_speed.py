@@ -49,19 +49,24 @@ def env_loop(env, seconds: float, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+# the raw loops read bodies with the same direct accessors as the envs (coil.envs.physics)
+POSITION, VELOCITY, ANGLE, SPIN = physics.get_position, physics.get_velocity, physics.get_angle, physics.get_spin
+X, Y = physics.vec_x, physics.vec_y
+
+
 def read_positions_and_velocities(bodies) -> np.ndarray:
     rows = []
     for b in bodies:
-        p, v = b.position, b.linearVelocity
-        rows.append((p.x, p.y, v.x, v.y))
+        p, v = POSITION(b), VELOCITY(b)
+        rows.append((X(p), Y(p), X(v), Y(v)))
     return np.array(rows)
 
 
 def read_poses_and_velocities(bodies) -> np.ndarray:
     rows = []
     for b in bodies:
-        p, v = b.position, b.linearVelocity
-        rows.append((p.x, p.y, b.angle, v.x, v.y, b.angularVelocity))
+        p, v = POSITION(b), VELOCITY(b)
+        rows.append((X(p), Y(p), ANGLE(b), X(v), Y(v), SPIN(b)))
     return np.array(rows)
 
 

@@ -235,14 +235,16 @@ class MagneticBlocksEnv(ObjectEnv):
     def _read_bodies(self) -> None:
         """Copy every block's and the agent's state out of Box2D."""
         rows, half = [], self.half
+        position, velocity, angle, spin = physics.get_position, physics.get_velocity, physics.get_angle, physics.get_spin
+        x, y = physics.vec_x, physics.vec_y
         for body in self._blocks:
-            p, v = body.position, body.linearVelocity
-            rows.append((p.x, p.y, body.angle, half, v.x, v.y, body.angularVelocity))
+            p, v = position(body), velocity(body)
+            rows.append((x(p), y(p), angle(body), half, x(v), y(v), spin(body)))
         self._rows = rows
         self._pose = np.array(rows)
         body = self._agent
-        p, v = body.position, body.linearVelocity
-        self._agent_pose = (p.x, p.y, body.angle, v.x, v.y, body.angularVelocity)
+        p, v = position(body), velocity(body)
+        self._agent_pose = (x(p), y(p), angle(body), x(v), y(v), spin(body))
 
     def _events_changed(self) -> None:
         """Recompute what depends only on the grab and the connections (not on motion)."""

@@ -14,6 +14,38 @@ with warnings.catch_warnings():
     import Box2D  # noqa: F401  (registers the SWIG types)
     from Box2D import b2
 
+# Reading bodies, the largest cost of a step: ``body.position.x`` goes through two Python-level
+# wrappers (a property, then SWIG's shadow method) before the C accessor; calling pybox2d's C
+# accessors directly reads a body in about half the time (9 bodies: 15.6 -> 7.3 us). They are
+# private names of the SWIG module of box2d 2.3.10 (the pinned version); any other build falls back
+# to the public properties.
+try:
+    from Box2D import _Box2D
+
+    get_position, get_velocity = _Box2D.b2Body___GetPosition, _Box2D.b2Body___GetLinearVelocity
+    get_angle, get_spin = _Box2D.b2Body___GetAngle, _Box2D.b2Body___GetAngularVelocity
+    vec_x, vec_y = _Box2D.b2Vec2_x_get, _Box2D.b2Vec2_y_get
+except (ImportError, AttributeError):  # pragma: no cover - not the pinned pybox2d
+
+    def get_position(body):
+        return body.position
+
+    def get_velocity(body):
+        return body.linearVelocity
+
+    def get_angle(body):
+        return body.angle
+
+    def get_spin(body):
+        return body.angularVelocity
+
+    def vec_x(v):
+        return v.x
+
+    def vec_y(v):
+        return v.y
+
+
 # Collision categories: what collides with what is decided by these bits alone.
 CATEGORY_WALL = 0x0001
 CATEGORY_OBJECT = 0x0002

@@ -310,10 +310,9 @@ class StackingBoxEnv(ObjectEnv):
 
         self._agent.linearVelocity = (vx, vy)
         self._world.Step(DT, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS)
-        p = self._agent.position
-        self._agent_xy = (p.x, p.y)
-        v = self._agent.linearVelocity
-        self._agent_vel = (v.x, v.y)
+        p, v = physics.get_position(self._agent), physics.get_velocity(self._agent)
+        self._agent_xy = (physics.vec_x(p), physics.vec_y(p))
+        self._agent_vel = (physics.vec_x(v), physics.vec_y(v))
 
         self._read_floor_boxes()
         if self._held >= 0:
@@ -341,9 +340,10 @@ class StackingBoxEnv(ObjectEnv):
 
     def _read_floor_boxes(self) -> None:
         """Copy the simulated boxes' positions and velocities out of Box2D."""
+        position, velocity, x, y = physics.get_position, physics.get_velocity, physics.vec_x, physics.vec_y
         for row, body in self._floor:
-            p, v = body.position, body.linearVelocity
-            row[0], row[1], row[3], row[4] = p.x, p.y, v.x, v.y
+            p, v = position(body), velocity(body)
+            row[0], row[1], row[3], row[4] = x(p), y(p), x(v), y(v)
 
     def _is_success(self) -> bool:
         return bool(self._support[self._goal_a] == self._goal_b)
