@@ -213,3 +213,16 @@ def test_pilot_play_records_interactions_and_their_exact_reward(env_id):
     goal_a = buf.goal[:n, 0]
     held_column = {"coil/StackingBox-v0": 5, "coil/MagneticBlocks-v0": 7}[env_id]
     np.testing.assert_array_equal(held_a, buf.next_objects[np.arange(n), goal_a, held_column] > 0.5)
+
+
+def test_pilot_play_records_magnetic_blocks_labels_of_the_next_state():
+    env = gym.make("coil/MagneticBlocks-v0", num_objects=3)
+    buf = pilot_play(env, 300, seed=1, pilot_fraction=1.0, oracle_samples=0)
+    names = env.unwrapped.LABELS
+    labels = buf.extras["labels"][: len(buf)]
+    assert labels.shape == (300, len(names)) and "oracle" not in buf.extras
+    np.testing.assert_array_equal(labels[:, names.index("Grab-A")], buf.extras["held_a"][:300])
+    onset = buf.extras["onset"][:300]
+    assert onset.any() and labels[onset, names.index("Connect-AB")].all()
+    # No-Event is exactly "no other label"
+    np.testing.assert_array_equal(labels[:, 0], ~labels[:, 1:].any(axis=1))

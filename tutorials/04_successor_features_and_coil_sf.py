@@ -37,8 +37,7 @@ import torch
 
 import coil  # noqa: F401
 from coil.config import NetConfig, RewardConfig
-from coil.envs.pilots import pilot_for
-from coil.rewards import make_reward, pilot_play, sf_td_target, spearman
+from coil.rewards import make_reward, pilot_play, pilot_policy, sf_td_target, spearman
 from coil.sac import observation_dims
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
@@ -90,25 +89,15 @@ plt.show()
 # COIL learns $\Psi_A$ with the set-attention network, by TD, under the current policy. Here the
 # policy is the noisy scripted pilot (the skill a learner should end up with), so $\Psi_A$ describes
 # where A goes when someone tries to stack it on B. `coil.rewards.pilot_play` collects its episodes,
-# with the exact counterfactual reward (`"oracle"`) and whether A is held (`"held_a"`) per step.
+# with the exact counterfactual reward (`"oracle"`) and whether A is held (`"held_a"`) per step;
+# `pilot_policy(env)` is the pilot as the batched policy of the TD target.
 
 # %%
 env = gym.make("coil/StackingBox-v0", num_objects=3)
-pilot = pilot_for(env)
 buffer = pilot_play(env, STEPS, seed=0, pilot_fraction=1.0, oracle_samples=4)
 rng = np.random.default_rng(0)
-
-
-def pilot_policy(batch_obs):
-    """The pilot as a batched policy a' ~ pi(. | s', g), for the successor features' TD target."""
-    actions = []
-    for objects, agent, goal in zip(batch_obs.objects.numpy(), batch_obs.agent.numpy(), batch_obs.goal.numpy()):
-        actions.append(pilot({"objects": objects, "agent": agent, "goal": goal}))
-    return torch.as_tensor(np.array(actions), dtype=torch.float32)
-
-
 _, dims = observation_dims(env.observation_space)
-coil_sf = make_reward("coil-sf", dims, 3, buffer, pilot_policy, NetConfig(), RewardConfig(normalize=False, lr=1e-3))
+coil_sf = make_reward("coil-sf", dims, 3, buffer, pilot_policy(env), NetConfig(), RewardConfig(normalize=False, lr=1e-3))
 losses = [float(coil_sf.update(buffer.sample(128, rng))["model_loss"]) for _ in range(UPDATES)]
 plt.figure(figsize=(5, 2.5))
 plt.semilogy(losses)

@@ -148,9 +148,14 @@ def pilot_play(env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, nois
     Besides the usual arrays, ``buffer.extras`` holds per transition: ``"oracle"``, the simulator's
     exact counterfactual reward over ``oracle_samples`` states of B (omitted when 0; it steps a
     scratch copy of the env that many extra times), ``"onset"``, True on the step where A and B
-    start to interact (A put on B, A connected to B), and ``"held_a"``, True while A is held after
-    the step. The data the tutorials and the reward tests judge learned rewards on."""
+    start to interact (A put on B, A connected to B), ``"held_a"``, True while A is held after
+    the step, and for envs with state labels (Magnetic Blocks) ``"labels"``, the labels of the
+    state after the step in the order of ``env.unwrapped.LABELS``. The data the tutorials and the
+    reward tests judge learned rewards on."""
     extras = {"onset": ((), np.bool_), "held_a": ((), np.bool_)}
+    labels = getattr(env.unwrapped, "LABELS", None)
+    if labels:
+        extras["labels"] = ((len(labels),), np.bool_)
     if oracle_samples:
         extras["oracle"] = ((), np.float32)
         scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
@@ -169,6 +174,8 @@ def pilot_play(env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, nois
         state = env.unwrapped.get_state() if oracle_samples else None
         next_obs, reward, terminated, truncated, next_info = env.step(action)
         row = {"onset": bool(next_info["is_success"] and not info["is_success"]), "held_a": next_info["held"] == a}
+        if labels:
+            row["labels"] = [next_info["labels"][name] for name in labels]
         if oracle_samples:
             cf = counterfactual_rows(buffer, obs, oracle_samples, rng)
             row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf)
@@ -178,6 +185,20 @@ def pilot_play(env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, nois
             obs, info = env.reset()
             use_pilot = rng.random() < pilot_fraction
     return buffer
+
+
+def pilot_policy(env) -> Callable[[Obs], torch.Tensor]:
+    """The env's scripted pilot as a batched policy of observation tensors, in env units: the
+    ``policy`` a successor-feature reward learns under (in place of the agent's) when the data
+    comes from :func:`pilot_play`."""
+    pilot = pilot_for(env)
+
+    def policy(obs: Obs) -> torch.Tensor:
+        rows = zip(obs.objects.cpu().numpy(), obs.agent.cpu().numpy(), obs.goal.cpu().numpy())
+        actions = [pilot({"objects": objects, "agent": agent, "goal": goal}) for objects, agent, goal in rows]
+        return torch.as_tensor(np.array(actions), dtype=torch.float32, device=obs.objects.device)
+
+    return policy
 
 
 class RewardModule(nn.Module):

@@ -131,6 +131,7 @@ class MagneticBlocksEnv(ObjectEnv):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
+    LABELS = LABELS  # the names of info["labels"], in the paper's order
     arena_half = ARENA_HALF
     layout_columns = LAYOUT_COLUMNS
 
