@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -87,3 +88,26 @@ def test_train_eval_plot_round_trip(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["step"] == 160
     assert main(["eval", str(tmp_path)]) == 2
     assert "not a coil run directory" in capsys.readouterr().err
+
+
+def test_analyze_prints_the_label_table_of_a_magnetic_blocks_run_and_refuses_stacking_box(tmp_path, capsys):
+    run = tmp_path / "mb"
+    args = ["train", "coil/MagneticBlocks-v0", "--method", "coil-sf", "--steps", "120", "--eval-every", "120",
+            "--eval-episodes", "1", "--sac-warmup-steps", "50", "--sac-batch-size", "32", "--net-hidden", "16",
+            "--net-heads", "2", "--out", str(run), "--quiet"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(run), "--episodes", "2"]) == 0
+    out = capsys.readouterr().out
+    for label in ("No-Event", "Grab-A", "Connect-AB-Only", "Connect-BX"):
+        assert f"| {label} |" in out
+    with (run / "analysis.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [r["label"] for r in rows][0] == "No-Event" and sum(int(r["count"]) for r in rows) >= 300  # 2 x 150 steps, labels overlap
+
+    sb = tmp_path / "sb"
+    assert main(["train", "--steps", "60", "--eval-every", "60", "--eval-episodes", "1", "--sac-warmup-steps", "50",
+                 "--net-hidden", "16", "--net-heads", "2", "--out", str(sb), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(sb)]) == 2
+    assert "has no state labels" in capsys.readouterr().err

@@ -7,7 +7,11 @@ connections to the wrong block.
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
+
 import numpy as np
+import torch
 
 
 def reward_by_label(rewards: np.ndarray, labels: np.ndarray, names: tuple[str, ...]) -> list[dict]:
@@ -31,3 +35,36 @@ def format_table(rows: list[dict]) -> str:
     for r in rows:
         lines.append(f"| {r['label']} | {r['count']} | {r['mean_reward']:.4g} | {r['ratio_to_max']:.3f} |")
     return "\n".join(lines)
+
+
+def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000) -> list[dict]:
+    """Table 1 for a trained run: its policy (stochastic, as in training) plays ``episodes``
+    episodes with random goals on the run's env, and the run's own learned reward (before
+    normalisation, which would divide every label by the same number) is averaged per label of
+    the state each transition leads to. Counterfactual states of B come from those episodes."""
+    from coil.rewards import pilot_play
+    from coil.trainer import CHECKPOINT, Run, load_checkpoint, read_config
+
+    run_dir = Path(run_dir)
+    run = Run(read_config(run_dir))
+    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    env = run.eval_env
+    names = getattr(env.unwrapped, "LABELS", None)
+    if not names:
+        raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/MagneticBlocks-v0)")
+    steps = episodes * env.spec.max_episode_steps
+    data = pilot_play(env, steps, seed=seed, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=run.agent.act)
+    if hasattr(run.reward, "buffer"):
+        run.reward.buffer = data  # the run's replay buffer is not in its checkpoint
+    batch = data.sample(len(data), np.random.default_rng(seed))
+    with torch.no_grad():
+        rewards = run.reward.raw(batch).cpu().numpy()
+    return reward_by_label(rewards, batch.extras["labels"].numpy(), tuple(names))
+
+
+def write_csv(rows: list[dict], path: Path) -> Path:
+    with Path(path).open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return Path(path)

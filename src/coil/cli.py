@@ -174,6 +174,14 @@ def plot_command(args: argparse.Namespace) -> dict:
     return {"plot": str(plot_runs(runs, png)), "runs": [str(r) for r in runs]}
 
 
+def analyze_command(args: argparse.Namespace) -> str:
+    from coil.analysis import analyze_run, format_table, write_csv
+
+    rows = analyze_run(Path(args.run_dir), args.episodes)
+    path = write_csv(rows, Path(args.run_dir) / "analysis.csv")
+    return f"{format_table(rows)}\n\nwritten to {path}"
+
+
 def demo(args: argparse.Namespace) -> dict:
     """Run the scripted pilot for ``args.episodes`` episodes; optionally save a film strip."""
     render_mode = "rgb_array" if args.frames else None
@@ -246,6 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="PNG path (default: RUN/success.png for one run)")
     p.set_defaults(handler=plot_command)
 
+    p = sub.add_parser("analyze", help="mean learned reward per state label of a run (the paper's Table 1)")
+    p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train (Magnetic Blocks)")
+    p.add_argument("--episodes", type=int, default=20, help="episodes the run's policy plays")
+    p.set_defaults(handler=analyze_command)
+
     p = sub.add_parser("demo", help="run an environment's scripted pilot and report its success rate")
     p.add_argument("--env", default="coil/StackingBox-v0", choices=sorted(PILOTS), help="environment id")
     p.add_argument("--num-objects", type=int, default=4, help="number of objects (2 to 8)")
@@ -266,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"coil {args.command}: error: {err}", file=sys.stderr)
         return 2
-    print(json.dumps(result, indent=2))
+    print(result if isinstance(result, str) else json.dumps(result, indent=2))
     return 0
 
 

@@ -140,10 +140,13 @@ def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: i
     return total / len(o_b_cf)
 
 
-def pilot_play(env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, noise: float = 0.3, oracle_samples: int = 4) -> ReplayBuffer:
+def pilot_play(
+    env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, noise: float = 0.3, oracle_samples: int = 4, policy: Callable[[dict], np.ndarray] | None = None
+) -> ReplayBuffer:
     """Transitions in which the goal interaction happens: each episode is played either by the env's
     scripted pilot with Gaussian action noise (probability ``pilot_fraction``; the first always is)
-    or by uniformly random actions. A new goal every episode, as in training.
+    or by uniformly random actions. A new goal every episode, as in training. ``policy`` (a function
+    of one observation, e.g. a trained agent's ``act``) plays instead of the scripted pilot.
 
     Besides the usual arrays, ``buffer.extras`` holds per transition: ``"oracle"``, the simulator's
     exact counterfactual reward over ``oracle_samples`` states of B (omitted when 0; it steps a
@@ -160,7 +163,7 @@ def pilot_play(env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, nois
         extras["oracle"] = ((), np.float32)
         scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
     buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras)
-    pilot, rng = pilot_for(env), np.random.default_rng(seed)
+    pilot, rng = policy or pilot_for(env), np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high
     obs, info = env.reset(seed=seed)
     use_pilot = True
