@@ -67,10 +67,13 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # %% [markdown]
 # ## Train COIL-Forward
 #
-# Two objects, so that a run takes minutes on a laptop CPU (with three, expect ten times as many
-# steps: see the benchmark at the end). Every `eval_every` steps the deterministic policy plays
-# `eval_episodes` episodes with random goals; an episode succeeds if A ever rests on B. The
-# results go to `OUT/coil-forward/metrics.csv`, next to the run's `config.json` and checkpoint.
+# Two objects, the easiest setting. Even so, learning takes tens of thousands of steps: each step
+# costs one gradient step of the forward model, the counterfactual reward on the batch ($K = 4$
+# versions of B per transition) and one SAC step, about 30 ms on one core, so the full budget of
+# 40,000 steps per run takes about 20 minutes on a 2-core CPU. Every `eval_every` steps the
+# deterministic policy plays `eval_episodes` episodes with random goals; an episode succeeds if A
+# ever rests on B. The results go to `OUT/coil-forward/metrics.csv`, next to the run's
+# `config.json` and checkpoint.
 
 
 # %%
@@ -159,7 +162,10 @@ plt.legend()
 plt.show()
 
 # %% [markdown]
-# One run of each is an anecdote: evaluations swing by 0.2 between checkpoints, and seeds differ.
+# What to expect at the full budget: one COIL-Forward seed measured 0.10 at 30,000 steps and 0.18
+# to 0.26 between 35,000 and 40,000, with the agent holding A in 15-25% of the steps; it is still
+# climbing there (the episodes it fails are mostly ones where it carries A away from B). One run of
+# each method is an anecdote: evaluations swing by 0.1-0.2 between checkpoints, and seeds differ.
 # The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
 # objects with several seeds; its committed figure, if you have the repository:
 
