@@ -11,7 +11,7 @@ import torch
 
 import coil
 from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
-from coil.trainer import CHECKPOINT, METRIC_COLUMNS, load_checkpoint, read_config, train
+from coil.trainer import CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, read_config, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -96,3 +96,25 @@ def test_config_from_a_foreign_file_is_rejected():
 def test_train_is_the_python_api(tmp_path):
     assert coil.train is train
     assert dataclasses.is_dataclass(RunConfig())
+
+
+def test_init_from_starts_a_new_run_from_a_pretrained_ones_networks(tmp_path):
+    source = tmp_path / "pre"
+    train(tiny(source, steps=200))
+    tuned = tiny(tmp_path / "tuned", steps=60)
+    tuned = dataclasses.replace(
+        tuned,
+        train=dataclasses.replace(tuned.train, init_from=str(source), num_objects=4, object_scale=0.66),
+        sac=dataclasses.replace(tuned.sac, warmup_steps=100),  # no updates: the weights stay the source's
+    )
+    result = train(tuned)
+    assert result["step"] == 60
+    before, after = load_checkpoint(source / CHECKPOINT), load_checkpoint(tmp_path / "tuned" / CHECKPOINT)
+    for name in ("actor", "critic"):
+        for key, value in before["agent"][name].items():
+            assert torch.equal(value, after["agent"][name][key]), (name, key)
+    assert json.loads((tmp_path / "tuned" / CONFIG).read_text())["train"]["init_from"] == str(source)
+
+    wider = dataclasses.replace(tuned, train=dataclasses.replace(tuned.train, out=str(tmp_path / "wider")), net=NetConfig(hidden=32, heads=2))
+    with pytest.raises(ValueError, match="cannot fine-tune"):
+        train(wider)

@@ -132,6 +132,11 @@ class TrainConfig:
     save_buffer: bool = param(False, "checkpoint the replay buffer too (exact resume, large files)", choices=(True, False))
     threads: int = param(1, "torch threads (one per process is fastest on a 2-core machine)", 1, 256, integer=True)
     out: str = param("runs/latest", "directory for config.json, metrics.csv, checkpoints and the plot")
+    init_from: str | None = param(
+        None,
+        "fine-tune: start from the networks, optimisers and reward model of this run directory's checkpoint "
+        "(same network settings; any number and size of objects); the step count starts at 0",
+    )
 
     def __post_init__(self):
         validate(self)

@@ -155,6 +155,21 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     return agent, config, int(state["step"])
 
 
+def init_from(run: Run, source: Path) -> None:
+    """Load the agent and the reward's model of a pre-trained run into a new one (fine-tuning)."""
+    state = load_checkpoint(source / CHECKPOINT)
+    try:
+        run.agent.load_state_dict(state["agent"])
+        run.reward.load_state_dict(state["reward"])
+    except (RuntimeError, KeyError) as err:
+        raise ValueError(
+            f"cannot fine-tune from {source}: its networks differ from this run's (same method and network settings needed): {err}"
+        ) from err
+    if state["reward_opt"] is not None and run.reward.optimizer is not None:
+        run.reward.optimizer.load_state_dict(state["reward_opt"])
+    log.info("initialised from %s (trained for %d steps)", source, state["step"])
+
+
 def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
@@ -178,6 +193,8 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
                 writer.writeheader()
                 writer.writerows(rows)
     else:
+        if c.train.init_from is not None:
+            init_from(run, Path(c.train.init_from))
         (out / CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
         with (out / METRICS).open("w", newline="") as f:
             csv.writer(f).writerow(METRIC_COLUMNS)
