@@ -2,7 +2,9 @@
 
 Each run is a ``coil train`` run directory under ``benchmarks/results/stacking_box_runs/`` (its
 config.json, metrics.csv and checkpoint.pt are committed, so a later session resumes it with
-``coil train --resume``; the replay buffer is not kept and refills from the current policy).
+``coil train --resume``). Runs save their replay buffer next to the checkpoint (buffer.pt, tens of
+MB, git-ignored): a session on the same work tree resumes exactly; one without it refills the
+buffer from the current policy, which set a run back from 0.20 to 0.04 success once.
 Runs go two at a time (one torch thread each) until they reach ``--steps`` or the deadline, when
 they are stopped at their last checkpoint. ``--report`` only aggregates what exists into
 ``benchmarks/results/stacking_box.{csv,md,png}``. Usage::
@@ -66,7 +68,7 @@ def command(n: int, method: str, seed: int, steps: int, eval_every: int) -> list
         return coil + ["--resume", str(path), "--quiet"]
     return coil + [
         "coil/StackingBox-v0", "--method", method, "--num-objects", str(n), "--seed", str(seed),
-        "--steps", str(steps), "--eval-every", str(eval_every), "--threads", "1", "--out", str(path), "--quiet",
+        "--steps", str(steps), "--eval-every", str(eval_every), "--threads", "1", "--save-buffer", "true", "--out", str(path), "--quiet",
     ]
 
 

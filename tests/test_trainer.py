@@ -11,7 +11,7 @@ import torch
 
 import coil
 from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
-from coil.trainer import CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, read_config, train
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, read_config, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -56,7 +56,8 @@ def test_resume_continues_where_the_run_stopped(tmp_path):
     assert [int(r["step"]) for r in metrics(run)] == [120, 240]
     state = load_checkpoint(run / CHECKPOINT)
     assert state["agent"]["updates"] == 240 - 60  # the update counter carried over
-    assert state["buffer"]["size"] == 240  # and so did the saved replay buffer
+    saved = torch.load(run / BUFFER, weights_only=True)
+    assert saved["size"] == 240 and saved["step"] == 240  # and so did the saved replay buffer
 
 
 def test_a_moved_run_directory_resumes_where_it_now_is(tmp_path):
@@ -118,3 +119,18 @@ def test_init_from_starts_a_new_run_from_a_pretrained_ones_networks(tmp_path):
     wider = dataclasses.replace(tuned, train=dataclasses.replace(tuned.train, out=str(tmp_path / "wider")), net=NetConfig(hidden=32, heads=2))
     with pytest.raises(ValueError, match="cannot fine-tune"):
         train(wider)
+
+
+def test_resume_without_the_saved_buffer_refills_it_and_an_oracle_buffer_keeps_its_extras(tmp_path, caplog):
+    run = tmp_path / "run"
+    train(tiny(run, method="oracle", steps=120, save_buffer=True))
+    saved = torch.load(run / BUFFER, weights_only=True)
+    assert saved["extras"]["oracle"].shape == (120,)
+    (run / BUFFER).unlink()
+    config = json.loads((run / "config.json").read_text())
+    config["train"]["steps"] = 240
+    (run / "config.json").write_text(json.dumps(config))
+    with caplog.at_level("WARNING", logger="coil.trainer"):
+        train(tiny(run), resume=True)
+    assert "refills from the current policy" in caplog.text
+    assert torch.load(run / BUFFER, weights_only=True)["size"] == 120  # only what came after the resume

@@ -129,7 +129,9 @@ class TrainConfig:
     seed: int = param(0, "seed of the env, the networks and the sampling", 0, 2**31 - 1, integer=True)
     eval_every: int = param(2_500, "environment steps between evaluations (and checkpoints)", 1, 10**9, integer=True)
     eval_episodes: int = param(50, "episodes per evaluation, deterministic policy, random goals", 1, 10**6, integer=True)
-    save_buffer: bool = param(False, "checkpoint the replay buffer too (exact resume, large files)", choices=(True, False))
+    save_buffer: bool = param(
+        False, "also save the replay buffer (DIR/buffer.pt, large) with every checkpoint, so a resume continues exactly", choices=(True, False)
+    )
     threads: int = param(1, "torch threads (one per process is fastest on a 2-core machine)", 1, 256, integer=True)
     out: str = param("runs/latest", "directory for config.json, metrics.csv, checkpoints and the plot")
     init_from: str | None = param(

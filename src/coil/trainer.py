@@ -27,6 +27,7 @@ from coil.sac import SAC
 log = logging.getLogger(__name__)
 
 CHECKPOINT = "checkpoint.pt"
+BUFFER = "buffer.pt"  # written with TrainConfig.save_buffer, kept apart: large, and not for git
 METRICS = "metrics.csv"
 CONFIG = "config.json"
 METRIC_COLUMNS = ("step", "success_rate", "interaction_fraction", "holding_a_fraction", "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s")
@@ -98,13 +99,6 @@ class Run:
             "reward_opt": self.reward.optimizer.state_dict() if self.reward.optimizer else None,
             "rng": self.rng.bit_generator.state,
         }
-        if self.config.train.save_buffer:
-            n = len(self.buffer)
-            state["buffer"] = {
-                "pos": self.buffer.pos,
-                "size": n,
-                **{name: torch.from_numpy(getattr(self.buffer, name)[:n].copy()) for name in ReplayBuffer.ARRAYS},
-            }
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -115,11 +109,26 @@ class Run:
         if state["reward_opt"] is not None:
             self.reward.optimizer.load_state_dict(state["reward_opt"])
         self.rng.bit_generator.state = state["rng"]
-        if "buffer" in state:
-            saved = state["buffer"]
-            for name in ReplayBuffer.ARRAYS:
-                getattr(self.buffer, name)[: saved["size"]] = saved[name].numpy()
-            self.buffer.pos, self.buffer.size = int(saved["pos"]), int(saved["size"])
+
+    def buffer_state(self) -> dict:
+        """The replay buffer's stored rows (and extras), for ``DIR/buffer.pt``."""
+        n, b = len(self.buffer), self.buffer
+        arrays = {name: torch.from_numpy(getattr(b, name)[:n].copy()) for name in ReplayBuffer.ARRAYS}
+        extras = {name: torch.from_numpy(v[:n].copy()) for name, v in b.extras.items()}
+        return {"format": "coil-buffer-1", "step": self.step, "pos": b.pos, "size": n, "arrays": arrays, "extras": extras}
+
+    def load_buffer_state(self, saved: dict) -> None:
+        n, b = int(saved["size"]), self.buffer
+        for name in ReplayBuffer.ARRAYS:
+            getattr(b, name)[:n] = saved["arrays"][name].numpy()
+        for name, v in saved["extras"].items():
+            b.extras[name][:n] = v.numpy()
+        b.pos, b.size = int(saved["pos"]), n
+
+
+def _save(state: dict, path: Path) -> None:
+    torch.save(state, path.with_name(path.name + ".tmp"))
+    path.with_name(path.name + ".tmp").replace(path)  # never a half-written file
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -133,6 +142,18 @@ def load_checkpoint(path: Path) -> dict:
     if not isinstance(state, dict) or state.get("format") != "coil-checkpoint-1":
         raise ValueError(f"{path} is a torch file but not a coil checkpoint")
     return state
+
+
+def _load_buffer(path: Path) -> dict | None:
+    """A saved replay buffer, or None if there is none or it cannot be read."""
+    if not path.exists():
+        return None
+    try:
+        saved = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncated or foreign: resume without it rather than fail
+        log.warning("ignoring %s: not a readable buffer (%s)", path, err)
+        return None
+    return saved if isinstance(saved, dict) and saved.get("format") == "coil-buffer-1" else None
 
 
 def read_config(run_dir: Path) -> RunConfig:
@@ -185,6 +206,11 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
     if resume and (out / CHECKPOINT).exists():
         run.load_state_dict(load_checkpoint(out / CHECKPOINT))
         log.info("resumed %s at step %d", out, run.step)
+        saved = _load_buffer(out / BUFFER) if c.train.save_buffer else None
+        if saved is not None and int(saved["step"]) == run.step:
+            run.load_buffer_state(saved)
+        elif c.train.save_buffer:
+            log.warning("%s has no replay buffer of step %d: it refills from the current policy", out, run.step)
         with (out / METRICS).open() as f:
             rows = list(csv.DictReader(f))
         if rows and tuple(rows[0]) != METRIC_COLUMNS:  # written by an older coil: same rows, new columns
@@ -246,8 +272,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
             }
             with (out / METRICS).open("a", newline="") as f:
                 csv.writer(f).writerow([f"{row[k]:.6g}" if isinstance(row[k], float) else row[k] for k in METRIC_COLUMNS])
-            torch.save(run.state_dict(), out / (CHECKPOINT + ".tmp"))
-            (out / (CHECKPOINT + ".tmp")).replace(out / CHECKPOINT)  # never a half-written checkpoint
+            if c.train.save_buffer:  # first: a checkpoint never points past its buffer
+                _save(run.buffer_state(), out / BUFFER)
+            _save(run.state_dict(), out / CHECKPOINT)
             if bar is not None:
                 bar.set_postfix(success=f"{last_eval['success_rate']:.2f}", refresh=False)
         if bar is not None:
