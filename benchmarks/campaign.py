@@ -1,0 +1,168 @@
+"""A resumable campaign of ``coil train`` runs: every method, several seeds, two runs at a time.
+
+Shared by ``stacking_box.py`` and ``magnetic_blocks.py``. Each run is a run directory
+``benchmarks/results/<name>_runs/<N>obj-<method>-s<seed>/`` whose config.json, metrics.csv and
+checkpoint.pt are committed, so that a later session resumes it with ``coil train --resume``.
+Runs also save their replay buffer (buffer.pt, tens of MB, git-ignored): a session on the same work
+tree resumes exactly; without it the buffer refills from the current policy, which once set a
+Stacking Box run back from 0.20 to 0.04 success. Runs go ``--jobs`` at a time (one torch thread
+each) until they reach ``--steps`` or the deadline, when they stop at their last checkpoint.
+``--report`` only aggregates what exists into ``benchmarks/results/<name>.{csv,md,png}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coil.cli import plot_runs
+
+RESULTS = Path(__file__).parent / "results"
+BASELINES = ("sparse-gt", "forward-curiosity", "sid", "rnd")
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str  # results go to benchmarks/results/<name>.* and <name>_runs/
+    env_id: str
+    title: str
+    coil_methods: tuple[str, ...] = ("coil-forward", "coil-sf")
+    baselines: tuple[str, ...] = BASELINES
+
+    @property
+    def runs(self) -> Path:
+        return RESULTS / f"{self.name}_runs"
+
+    def run_dir(self, n: int, method: str, seed: int) -> Path:
+        return self.runs / f"{n}obj-{method}-s{seed}"
+
+    def plan(self, objects: list[int], coil_seeds: int, baseline_seeds: int) -> list[tuple[int, str, int]]:
+        """(objects, method, seed) in the order they should run: every method's first seed first."""
+        jobs = []
+        for n in objects:
+            for seed in range(max(coil_seeds, baseline_seeds)):
+                for method in self.coil_methods + self.baselines:
+                    if seed < (coil_seeds if method in self.coil_methods else baseline_seeds):
+                        jobs.append((n, method, seed))
+        return jobs
+
+    def command(self, n: int, method: str, seed: int, steps: int, eval_every: int) -> list[str]:
+        path = self.run_dir(n, method, seed)
+        coil = [sys.executable, "-m", "coil.cli", "train"]
+        if (path / "checkpoint.pt").exists():
+            config = json.loads((path / "config.json").read_text())
+            if config["train"]["steps"] != steps:  # asked for a longer run: raise its target
+                config["train"]["steps"] = steps
+                (path / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+            return coil + ["--resume", str(path), "--quiet"]
+        return coil + [
+            self.env_id, "--method", method, "--num-objects", str(n), "--seed", str(seed), "--steps", str(steps),
+            "--eval-every", str(eval_every), "--threads", "1", "--save-buffer", "true", "--out", str(path), "--quiet",
+        ]  # fmt: skip
+
+
+def last_step(path: Path) -> int:
+    metrics = path / "metrics.csv"
+    if not metrics.exists():
+        return 0
+    rows = list(csv.DictReader(metrics.open()))
+    return int(float(rows[-1]["step"])) if rows else 0
+
+
+def run_all(campaign: Campaign, jobs, steps: int, eval_every: int, workers: int, deadline: float) -> None:
+    todo = [j for j in jobs if last_step(campaign.run_dir(*j)) < steps]
+    running: list[tuple[subprocess.Popen, tuple]] = []
+    while (todo or running) and time.time() < deadline:
+        while todo and len(running) < workers:
+            job = todo.pop(0)
+            path = campaign.run_dir(*job)
+            log = path.parent / f"{path.name}.log"
+            log.parent.mkdir(parents=True, exist_ok=True)
+            proc = subprocess.Popen(campaign.command(*job, steps, eval_every), stdout=log.open("a"), stderr=subprocess.STDOUT)
+            running.append((proc, job))
+            print(f"started {path.name} at step {last_step(path)}", flush=True)
+        time.sleep(5)
+        for proc, job in list(running):
+            if proc.poll() is not None:
+                running.remove((proc, job))
+                print(f"finished {campaign.run_dir(*job).name} (exit {proc.returncode}) at step {last_step(campaign.run_dir(*job))}", flush=True)
+    for proc, job in running:  # out of time: stop at the last checkpoint
+        proc.send_signal(signal.SIGTERM)
+        proc.wait()
+        print(f"stopped {campaign.run_dir(*job).name} at step {last_step(campaign.run_dir(*job))}", flush=True)
+
+
+def report(campaign: Campaign) -> None:
+    runs = sorted(p for p in campaign.runs.glob("*obj-*-s*") if (p / "metrics.csv").exists())
+    rows = []
+    for path in runs:
+        config = json.loads((path / "config.json").read_text())["train"]
+        for r in csv.DictReader((path / "metrics.csv").open()):
+            rows.append(
+                {
+                    "objects": config["num_objects"],
+                    "method": config["method"],
+                    "seed": config["seed"],
+                    "step": int(float(r["step"])),
+                    "success_rate": float(r["success_rate"]),
+                    "interaction_fraction": float(r["interaction_fraction"]),
+                    "holding_a_fraction": float(r["holding_a_fraction"]) if r.get("holding_a_fraction") else "",
+                    "wall_s": float(r["wall_s"]),
+                }
+            )
+    if not rows:
+        print("no runs yet")
+        return
+    with (RESULTS / f"{campaign.name}.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+    curves = defaultdict(lambda: defaultdict(list))  # (objects, method) -> seed -> [(step, success)]
+    for r in rows:
+        curves[(r["objects"], r["method"])][r["seed"]].append((r["step"], r["success_rate"]))
+    lines = [
+        "| objects | method | seeds | steps (each seed) | final success (mean, min-max) | best success (mean) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (n, method), seeds in sorted(curves.items()):
+        finals = [c[-1][1] for c in seeds.values()]
+        bests = [max(s for _, s in c) for c in seeds.values()]
+        steps = ", ".join(f"{c[-1][0]:,}" for c in seeds.values())
+        lines.append(
+            f"| {n} | {method} | {len(seeds)} | {steps} | {np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f}) | {np.mean(bests):.2f} |"
+        )
+    (RESULTS / f"{campaign.name}.md").write_text(
+        f"{campaign.title}, evaluation success rate (50 episodes, deterministic policy, random goals).\n"
+        f"Produced by `python benchmarks/{campaign.name}.py`.\n\n" + "\n".join(lines) + "\n"
+    )
+    print("\n".join(lines))
+    # one curve per method and number of objects: mean over seeds, band from lowest to highest
+    plot_runs(runs, RESULTS / f"{campaign.name}.png")
+
+
+def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -> None:
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--objects", type=int, nargs="+", default=objects)
+    parser.add_argument("--steps", type=int, default=steps)
+    parser.add_argument("--eval-every", type=int, default=5_000)
+    parser.add_argument("--coil-seeds", type=int, default=3)
+    parser.add_argument("--baseline-seeds", type=int, default=2)
+    parser.add_argument("--jobs", type=int, default=2, help="runs at once (at most the cores)")
+    parser.add_argument("--minutes", type=float, default=150.0, help="stop every run at its last checkpoint after this long")
+    parser.add_argument("--report", action="store_true", help="only aggregate the existing runs")
+    args = parser.parse_args()
+    if not args.report:
+        jobs = campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds)
+        run_all(campaign, jobs, args.steps, args.eval_every, args.jobs, time.time() + 60 * args.minutes)
+    report(campaign)
