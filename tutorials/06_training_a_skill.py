@@ -30,7 +30,6 @@
 # success curves and watches the learned policy.
 
 # %%
-import csv
 import os
 import tempfile
 from pathlib import Path
@@ -42,7 +41,7 @@ import torch
 
 import coil
 from coil.config import RunConfig, SACConfig, TrainConfig
-from coil.trainer import load_agent
+from coil.trainer import load_agent, read_metrics
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
 OBJECTS = 2
@@ -84,7 +83,7 @@ def run(method: str) -> Path:
         ),
         sac=SACConfig(warmup_steps=WARMUP),
     )
-    result = coil.train(config, progress=not SMOKE)
+    result = coil.train(config, progress=True)
     print(method, "final success rate:", result["success_rate"])
     return Path(result["out"])
 
@@ -102,9 +101,8 @@ coil_run = run("coil-forward")
 
 # %%
 def metrics(run_dir: Path) -> dict[str, np.ndarray]:
-    with (run_dir / "metrics.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in ("step", "success_rate", "holding_a_fraction")}
+    rows = read_metrics(run_dir)  # metrics.csv, one dict per evaluation
+    return {k: np.array([r[k] for r in rows]) for k in ("step", "success_rate", "holding_a_fraction")}
 
 
 m = metrics(coil_run)

@@ -8,7 +8,6 @@ field of ``TrainConfig`` is ``--field-name``, every field of the other sections 
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 import sys
@@ -126,15 +125,6 @@ def eval_command(args: argparse.Namespace) -> dict:
     }
 
 
-def read_metrics(run_dir: Path) -> tuple[str, list[dict]]:
-    from coil.trainer import METRICS, read_config
-
-    config = read_config(run_dir)
-    label = f"{config.train.method} ({config.train.env_id.split('/')[-1]}, {config.train.num_objects} objects)"
-    with (run_dir / METRICS).open() as f:
-        return label, [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
-
-
 def plot_runs(run_dirs: list[Path], png: Path) -> Path:
     """Success rate against steps: per label (method and env), the mean over its runs (seeds)
     and a band from the lowest to the highest."""
@@ -145,7 +135,10 @@ def plot_runs(run_dirs: list[Path], png: Path) -> Path:
 
     curves = defaultdict(list)
     for run_dir in run_dirs:
-        label, rows = read_metrics(run_dir)
+        from coil.trainer import read_config, read_metrics
+
+        c = read_config(run_dir).train
+        label, rows = f"{c.method} ({c.env_id.split('/')[-1]}, {c.num_objects} objects)", read_metrics(run_dir)
         if rows:
             curves[label].append(([r["step"] for r in rows], [r["success_rate"] for r in rows]))
     fig, ax = plt.subplots(figsize=(6.5, 4))

@@ -191,6 +191,12 @@ def init_from(run: Run, source: Path) -> None:
     log.info("initialised from %s (trained for %d steps)", source, state["step"])
 
 
+def read_metrics(run_dir: Path) -> list[dict[str, float]]:
+    """The evaluations in a run's metrics.csv, one dict per row (empty cells left out)."""
+    with (Path(run_dir) / METRICS).open() as f:
+        return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
+
+
 def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
