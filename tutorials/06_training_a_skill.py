@@ -118,22 +118,33 @@ plt.show()
 # %% [markdown]
 # ## Watch the skill
 #
-# `load_agent` rebuilds the policy from the run directory. One episode with the deterministic
-# policy, every ten steps; A is red, B blue, the agent green (filled while it holds a box).
+# `load_agent` rebuilds the policy from the run directory. The deterministic policy plays fresh
+# episodes until one succeeds (at most 20); that episode is shown every ten steps. A is red, B
+# blue, the agent green (filled while it holds a box).
+
 
 # %%
+def episode(agent, env, seed: int) -> tuple[list, int | None]:
+    """Frames every ten steps, and the first step at which A rests on B (None if never)."""
+    obs, info = env.reset(seed=seed)
+    frames, done, t, first = [env.render()], False, 0, None
+    while not done:
+        obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+        done, t = terminated or truncated, t + 1
+        if info["is_success"] and first is None:
+            first = t
+        if t % 10 == 0:
+            frames.append(env.render())
+    return frames, first
+
+
 agent, config, step = load_agent(coil_run)
 env = gym.make("coil/StackingBox-v0", num_objects=OBJECTS, render_mode="rgb_array")
-obs, info = env.reset(seed=7)
-frames, done, t, first = [env.render()], False, 0, None
-while not done:
-    obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
-    done, t = terminated or truncated, t + 1
-    if info["is_success"] and first is None:
-        first = t
-    if t % 10 == 0:
-        frames.append(env.render())
-print(f"goal {tuple(obs['goal'])}, checkpoint of step {step}: A first on B at step {first}")
+for tries in range(1, 3 if SMOKE else 21):
+    frames, first = episode(agent, env, seed=100 + tries)
+    if first is not None:
+        break
+print(f"checkpoint of step {step}: episode {tries} tried, A first on B at step {first}")
 fig, axes = plt.subplots(1, len(frames), figsize=(1.6 * len(frames), 1.8))
 for ax, frame in zip(axes, frames):
     ax.imshow(frame)
@@ -160,10 +171,13 @@ plt.legend()
 plt.show()
 
 # %% [markdown]
-# What to expect at the full budget: one COIL-Forward seed measured 0.10 at 30,000 steps and 0.18
-# to 0.26 between 35,000 and 40,000, with the agent holding A in 15-25% of the steps; it is still
-# climbing there (the episodes it fails are mostly ones where it carries A away from B). One run of
-# each method is an anecdote: evaluations swing by 0.1-0.2 between checkpoints, and seeds differ.
+# What to expect at the full budget (this notebook, run without `COIL_SMOKE` on a 2-core CPU,
+# about 20 minutes per run): COIL-Forward reached 0.06 at 20,000 steps, 0.16 at 25,000, 0.18 at
+# 30,000 and 35,000 and 0.22 at 40,000, holding A in 18-33% of the steps, and still climbing (in
+# the episodes it fails it often carries A away from B, or never grabs it). Forward-Curiosity, same
+# budget and seed: 0.14 at its best (25,000 steps) and 0.06 at 40,000; it grabs A (up to 28% of
+# the steps) but rarely puts it on B. One run of each method is an anecdote: evaluations swing by
+# 0.1-0.2 between checkpoints, and seeds differ.
 # The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
 # objects with several seeds; its committed figure, if you have the repository:
 
