@@ -4,8 +4,8 @@ Shared by ``stacking_box.py`` and ``magnetic_blocks.py``. Each run is a run dire
 ``benchmarks/results/<name>_runs/<N>obj-<method>-s<seed>/`` whose config.json, metrics.csv and
 checkpoint.pt are committed, so that a later session resumes it with ``coil train --resume``.
 Runs also save their replay buffer (buffer.pt, tens of MB, git-ignored): a session on the same work
-tree resumes exactly; without it the buffer refills from the current policy, which once set a
-Stacking Box run back from 0.20 to 0.04 success. Runs go ``--jobs`` at a time (one torch thread
+tree resumes exactly; without it the buffer refills from the current policy (a Stacking Box run
+resumed so scored 0.08 and 0.04 where its uninterrupted twin scored 0.20 and 0.18). Runs go ``--jobs`` at a time (one torch thread
 each) until they reach ``--steps`` or the deadline, when they stop at their last checkpoint.
 ``--report`` only aggregates what exists into ``benchmarks/results/<name>.{csv,md,png}``.
 """
