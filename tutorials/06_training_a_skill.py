@@ -69,7 +69,7 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # Two objects, the easiest setting. Even so, learning takes tens of thousands of steps: each step
 # costs one gradient step of the forward model, the counterfactual reward on the batch ($K = 4$
 # versions of B per transition) and one SAC step, about 30 ms on one core, so the full budget of
-# 40,000 steps per run takes about 20 minutes on a 2-core CPU. Every `eval_every` steps the
+# 40,000 steps per run takes 20 to 25 minutes on a 2-core CPU. Every `eval_every` steps the
 # deterministic policy plays `eval_episodes` episodes with random goals; an episode succeeds if A
 # ever rests on B. The results go to `OUT/coil-forward/metrics.csv`, next to the run's
 # `config.json` and checkpoint.
@@ -172,7 +172,7 @@ plt.show()
 
 # %% [markdown]
 # What to expect at the full budget (this notebook, run without `COIL_SMOKE` on a 2-core CPU,
-# about 20 minutes per run): COIL-Forward reached 0.06 at 20,000 steps, 0.16 at 25,000, 0.18 at
+# 20 to 25 minutes per run): COIL-Forward reached 0.06 at 20,000 steps, 0.16 at 25,000, 0.18 at
 # 30,000 and 35,000 and 0.22 at 40,000, holding A in 18-33% of the steps, and still climbing (in
 # the episodes it fails it often carries A away from B, or never grabs it). Forward-Curiosity, same
 # budget and seed: 0.14 at its best (25,000 steps) and 0.06 at 40,000; it grabs A (up to 28% of
