@@ -134,3 +134,16 @@ def test_resume_without_the_saved_buffer_refills_it_and_an_oracle_buffer_keeps_i
         train(tiny(run), resume=True)
     assert "refills from the current policy" in caplog.text
     assert torch.load(run / BUFFER, weights_only=True)["size"] == 120  # only what came after the resume
+
+
+def test_an_evaluation_logged_after_the_last_checkpoint_is_redone_not_duplicated(tmp_path):
+    run = tmp_path / "run"
+    train(tiny(run, steps=120))
+    with (run / "metrics.csv").open("a") as f:  # killed after logging step 240 but before its checkpoint
+        f.write("240,0.5" + "," * (len(METRIC_COLUMNS) - 2) + "\n")
+    config = json.loads((run / "config.json").read_text())
+    config["train"]["steps"] = 240
+    (run / "config.json").write_text(json.dumps(config))
+    train(tiny(run), resume=True)
+    assert [int(r["step"]) for r in metrics(run)] == [120, 240]
+    assert metrics(run)[-1]["wall_s"] != ""  # the real evaluation, not the stale row (which had no wall time)

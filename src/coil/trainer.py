@@ -219,11 +219,12 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
             log.warning("%s has no replay buffer of step %d: it refills from the current policy", out, run.step)
         with (out / METRICS).open() as f:
             rows = list(csv.DictReader(f))
-        if rows and tuple(rows[0]) != METRIC_COLUMNS:  # written by an older coil: same rows, new columns
+        kept = [r for r in rows if float(r["step"]) <= run.step]  # rows after the checkpoint are redone
+        if kept != rows or (rows and tuple(rows[0]) != METRIC_COLUMNS):  # (an older coil wrote fewer columns)
             with (out / METRICS).open("w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, restval="", extrasaction="ignore")
                 writer.writeheader()
-                writer.writerows(rows)
+                writer.writerows(kept)
     else:
         if c.train.init_from is not None:
             init_from(run, Path(c.train.init_from))
