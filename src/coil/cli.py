@@ -133,10 +133,10 @@ def plot_runs(run_dirs: list[Path], png: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from coil.trainer import read_config, read_metrics
+
     curves = defaultdict(list)
     for run_dir in run_dirs:
-        from coil.trainer import read_config, read_metrics
-
         c = read_config(run_dir).train
         label, rows = f"{c.method} ({c.env_id.split('/')[-1]}, {c.num_objects} objects)", read_metrics(run_dir)
         if rows:

@@ -7,6 +7,7 @@ bodies never sleep and warm starting is off, because a snapshot cannot capture e
 from __future__ import annotations
 
 import warnings
+from operator import attrgetter
 
 with warnings.catch_warnings():
     # pybox2d's SWIG wrappers emit these three on import; nothing else is silenced.
@@ -26,25 +27,8 @@ try:
     get_angle, get_spin = _Box2D.b2Body___GetAngle, _Box2D.b2Body___GetAngularVelocity
     vec_x, vec_y = _Box2D.b2Vec2_x_get, _Box2D.b2Vec2_y_get
 except (ImportError, AttributeError):  # pragma: no cover - not the pinned pybox2d
-
-    def get_position(body):
-        return body.position
-
-    def get_velocity(body):
-        return body.linearVelocity
-
-    def get_angle(body):
-        return body.angle
-
-    def get_spin(body):
-        return body.angularVelocity
-
-    def vec_x(v):
-        return v.x
-
-    def vec_y(v):
-        return v.y
-
+    get_position, get_velocity, get_angle, get_spin = map(attrgetter, ("position", "linearVelocity", "angle", "angularVelocity"))
+    vec_x, vec_y = attrgetter("x"), attrgetter("y")
 
 # Collision categories: what collides with what is decided by these bits alone.
 CATEGORY_WALL = 0x0001
