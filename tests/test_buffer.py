@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import coil  # noqa: F401
-from coil.buffer import Batch, ReplayBuffer
+from coil.buffer import Batch, ReplayBuffer, relabel_goals
 from coil.config import BufferConfig
 
 
@@ -71,6 +71,24 @@ def test_gaussian_intervention_perturbs_o_b():
     assert cf.shape == (10, 200, 4)
     noise = cf - o_b[:, None]
     assert abs(noise.mean().item()) < 0.02 and noise.std().item() == pytest.approx(0.5, rel=0.05)
+
+
+def test_relabelled_goals_are_uniform_over_ordered_pairs_and_leave_the_rest_of_the_row():
+    buf = filled(capacity=50, steps=30)
+    kept = buf.sample(4000, np.random.default_rng(3))
+    batch = buf.sample(4000, np.random.default_rng(3), relabel=0.5)  # same rows: same stream
+    torch.testing.assert_close(batch.objects, kept.objects)
+    torch.testing.assert_close(batch.reward, kept.reward)
+    goal = batch.goal.numpy()
+    assert (goal[:, 0] != goal[:, 1]).all()
+    # rows keep their goal unless relabelled; a relabelled row gets each of the 6 pairs equally
+    # often, its old one included: 0.5 * 5/6 of the rows change
+    changed = (goal != kept.goal.numpy()).any(1).mean()
+    assert changed == pytest.approx(0.5 * 5 / 6, abs=0.03)
+    every = relabel_goals(np.zeros((6000, 2), np.int64), 1.0, 3, np.random.default_rng(4))
+    pairs, counts = np.unique(every, axis=0, return_counts=True)
+    assert pairs.tolist() == [[0, 1], [0, 2], [1, 0], [1, 2], [2, 0], [2, 1]]
+    assert counts.min() > 900 and counts.max() < 1100  # 1000 each, within 3 standard deviations
 
 
 def test_sampling_an_empty_buffer_is_an_error():

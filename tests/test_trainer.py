@@ -147,3 +147,13 @@ def test_an_evaluation_logged_after_the_last_checkpoint_is_redone_not_duplicated
     train(tiny(run), resume=True)
     assert [int(r["step"]) for r in metrics(run)] == [120, 240]
     assert metrics(run)[-1]["wall_s"] != ""  # the real evaluation, not the stale row (which had no wall time)
+
+
+@pytest.mark.parametrize("method, relabels", [("coil-forward", True), ("coil-sf", True), ("rnd", True), ("sparse-gt", False), ("oracle", False)])
+def test_goals_are_relabelled_only_where_the_reward_is_computed_from_the_batch(tmp_path, method, relabels):
+    from coil.buffer import BufferConfig
+    from coil.trainer import Run
+
+    config = dataclasses.replace(tiny(tmp_path / method, method=method), buffer=BufferConfig(relabel=0.5))
+    # a stored reward (Sparse-GT's, the oracle's) belongs to the episode's goal: relabelling it would lie
+    assert Run(config).relabel == (0.5 if relabels else 0.0)

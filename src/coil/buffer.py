@@ -56,6 +56,19 @@ def factored(obs) -> dict[str, np.ndarray]:
     }
 
 
+def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator) -> np.ndarray:
+    """Goals (B, 2) with each row, with probability ``fraction``, replaced by a uniformly random
+    ordered pair of distinct objects. A reward computed from the transition and its goal (every
+    learned one) then teaches each goal from every transition, as hindsight relabelling does
+    (Andrychowicz et al. 2017): an accidental stacking of two other boxes becomes an example."""
+    goal = goal.copy()
+    rows = rng.random(len(goal)) < fraction
+    a = rng.integers(0, num_objects, size=len(goal))
+    b = (a + rng.integers(1, num_objects, size=len(goal))) % num_objects  # never a
+    goal[rows] = np.stack([a, b], axis=1)[rows]
+    return goal
+
+
 class ReplayBuffer:
     """A NumPy ring buffer of object-centric transitions, stored as float32.
 
@@ -117,16 +130,20 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
-        """A uniform batch of stored transitions (with replacement)."""
+    def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0) -> Batch:
+        """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
+        rows gets a new goal (see :func:`relabel_goals`)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = rng.integers(0, self.size, size=batch_size)
+        goal = self.goal[idx].astype(np.int64)
+        if relabel > 0:
+            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng)
         t = self._tensor
         return Batch(
             objects=t(self.objects[idx]),
             agent=t(self.agent[idx]),
-            goal=t(self.goal[idx].astype(np.int64)),
+            goal=t(goal),
             action=t(self.action[idx]),
             reward=t(self.reward[idx]),
             next_objects=t(self.next_objects[idx]),

@@ -97,6 +97,14 @@ class BufferConfig:
         choices=("buffer", "gaussian"),
     )
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
+    relabel: float = param(
+        0.0,
+        "fraction of each sampled batch whose goal (A, B) is replaced by a random pair, so every transition teaches "
+        "every goal; applies to rewards computed from the batch (not sparse-gt, extrinsic or oracle, whose reward was "
+        "stored for the episode's goal)",
+        0.0,
+        1.0,
+    )
 
     def __post_init__(self):
         validate(self)

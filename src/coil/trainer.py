@@ -26,6 +26,8 @@ from coil.sac import SAC
 
 log = logging.getLogger(__name__)
 
+STORED_REWARDS = ("sparse-gt", "extrinsic", "oracle")  # rewards kept with the transition, for its own goal
+
 CHECKPOINT = "checkpoint.pt"
 BUFFER = "buffer.pt"  # written with TrainConfig.save_buffer, kept apart: large, and not for git
 METRICS = "metrics.csv"
@@ -86,6 +88,9 @@ class Run:
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
         self.reward.to(self.agent.device)
         self.rng = np.random.default_rng(c.train.seed)
+        # a stored reward belongs to the episode's goal: only rewards computed from the batch relabel
+        stored = c.train.method in STORED_REWARDS or self.agent.kind != "set"
+        self.relabel = 0.0 if stored else c.buffer.relabel
         self.step = 0
         self.update_credit = 0.0  # fractional updates owed (updates_per_step may be < 1)
 
@@ -262,7 +267,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if run.step > c.sac.warmup_steps and len(buffer) >= max(c.sac.batch_size, c.sac.warmup_steps):
             run.update_credit += c.sac.updates_per_step
             while run.update_credit >= 1.0:
-                batch = buffer.sample(c.sac.batch_size, run.rng)
+                batch = buffer.sample(c.sac.batch_size, run.rng, run.relabel)
                 info_m = reward.update(batch)  # the reward's model, then the policy on its reward
                 info_u = {**agent.update(batch, reward), **info_m}
                 run.update_credit -= 1.0
