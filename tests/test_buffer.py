@@ -64,6 +64,18 @@ def test_counterfactual_states_come_from_stored_object_rows_only():
     assert len(rows) > 10  # and they are spread over many of them
 
 
+def test_counterfactual_b_is_a_free_object_and_a_held_b_keeps_its_state():
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=50), held_column=3)
+    for t in range(30):
+        obs = fake_obs(t)
+        obs["objects"][:, 3] = [1.0, 0.0, 0.0]  # object 0 is held in every stored state
+        buf.add(obs, np.zeros(2, np.float32), 0.0, obs, False)
+    o_b = torch.tensor([[5.0, 6.0, 7.0, 1.0], [5.0, 6.0, 7.0, 0.0]])  # a held B, a free one
+    cf = buf.counterfactual(o_b, k=40, rng=np.random.default_rng(0))
+    torch.testing.assert_close(cf[0], o_b[0].expand(40, 4))  # held: not moved
+    assert (cf[1, :, 3] == 0).all() and len({tuple(r) for r in cf[1].tolist()}) > 10  # elsewhere, free
+
+
 def test_gaussian_intervention_perturbs_o_b():
     buf = filled(capacity=8, steps=8, intervention="gaussian", noise_std=0.5)
     o_b = torch.arange(40, dtype=torch.float32).reshape(10, 4)

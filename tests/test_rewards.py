@@ -153,6 +153,32 @@ def test_oracle_is_positive_when_a_rests_on_b_and_exactly_zero_when_they_are_apa
     assert oracle_reward(scratch, state, idle, next_obs, 0, 2, elsewhere) == 0.0
 
 
+def test_a_held_b_is_never_moved_though_the_freed_cursor_would_grab_a():
+    """Box 1 (B) stacked on box 0 (A) and held again: "had B been elsewhere" the cursor, grab still
+    on, would pick up A. That is the agent's doing, not an interaction of A and B, so the oracle
+    (like the learned rewards' interventions) leaves a held B where it is: reward 0."""
+    env = gym.make("coil/StackingBox-v0", num_objects=3).unwrapped
+    layout = {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [-2.0, -2.0]]), "agent": np.array([1.2, 0.0])}
+    obs, _ = env.reset(seed=0, options={"goal": (1, 0), "layout": layout})
+    for _ in range(10):  # carry 1 onto 0 with the pilot
+        obs, *_ = env.step(stacking_pilot(obs))
+    for _ in range(5):  # the cursor over the stack's centre, grab off; then grab box 1 again
+        to_centre = np.clip((obs["objects"][1, :2] - obs["agent"][:2]) * 5, -1, 1)
+        obs, *_ = env.step(np.array([*to_centre, -1.0], dtype=np.float32))
+    hold = np.array([0.0, 0.0, 1.0], dtype=np.float32)
+    obs, *_ = env.step(hold)
+    assert env._support[1] == 0 and env._held == 1
+    state = env.get_state()
+    next_obs = env.step(hold)[0]
+    elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
+    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    moved = scratch.unwrapped
+    moved.set_state(moved.intervene(state, 1, elsewhere[0]))
+    moved.step(hold)
+    assert moved._held == 0  # freed, the cursor grabs A
+    assert oracle_reward(scratch, state, hold, next_obs, 0, 1, elsewhere) == 0.0
+
+
 def test_oracle_on_magnetic_blocks_sees_the_weight_of_a_connected_block():
     from coil.envs import magnetic_blocks as mb
 

@@ -69,6 +69,13 @@ def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.r
     return goal
 
 
+def held_column(env) -> int | None:
+    """The object column of a coil env's observation that flags the object the agent holds (None
+    for envs without one)."""
+    columns = getattr(env.unwrapped, "object_columns", ())
+    return columns.index("held") if "held" in columns else None
+
+
 class ReplayBuffer:
     """A NumPy ring buffer of object-centric transitions, stored as float32.
 
@@ -88,8 +95,10 @@ class ReplayBuffer:
         config: BufferConfig = BufferConfig(),
         extras: dict[str, tuple[tuple[int, ...], np.dtype]] | None = None,
         device: str | torch.device = "cpu",
+        held_column: int | None = None,
     ):
         self.config = config
+        self.held_column = held_column  # the object column that flags "held by the agent", if any
         self.capacity = c = config.capacity
         self.device = torch.device(device)
         self.objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
@@ -168,16 +177,27 @@ class ReplayBuffer:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
         ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
-        noise of ``noise_std`` to o_B.
+        noise of ``noise_std`` to o_B. Where objects can be held (``held_column``), B elsewhere is
+        a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,
+        so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
+        held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
+        over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run).
         """
         if self.config.intervention == "buffer":
-            return self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
-        noise = torch.from_numpy(rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
-        return o_b.unsqueeze(1) + self.config.noise_std * noise.to(o_b.device)  # (B, K, D)
+            o_cf = self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
+        else:
+            noise = torch.from_numpy(rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
+            o_cf = o_b.unsqueeze(1) + self.config.noise_std * noise.to(o_b.device)  # (B, K, D)
+        if self.held_column is None:
+            return o_cf
+        o_cf[..., self.held_column] = 0.0
+        held = o_b[:, self.held_column] > 0.5  # (B,)
+        return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
 
     @classmethod
     def for_spaces(cls, observation_space, action_space, config: BufferConfig = BufferConfig(), **kwargs) -> "ReplayBuffer":
-        """A buffer shaped for an env: a coil Dict observation, or a plain Box observation."""
+        """A buffer shaped for an env: a coil Dict observation, or a plain Box observation.
+        (Pass ``held_column=held_column(env)`` for coil's envs.)"""
         from gymnasium import spaces
 
         if isinstance(observation_space, spaces.Dict):

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from coil.buffer import Batch, Obs, ReplayBuffer
+from coil.buffer import Batch, Obs, ReplayBuffer, held_column
 from coil.config import METHODS, BufferConfig, NetConfig, RewardConfig
 from coil.envs.pilots import pilot_for
 from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp
@@ -129,7 +129,10 @@ def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.
 def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray) -> float:
     """The simulator's counterfactual reward (the ground truth the learned rewards estimate):
     from snapshot ``state``, put B at each of the K object rows ``o_b_cf`` (K, D), step a scratch
-    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2."""
+    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2. A held B
+    is never moved (see :meth:`ReplayBuffer.counterfactual`): its reward is 0."""
+    if state.get("held") == b:
+        return 0.0
     env = scratch_env.unwrapped
     o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)
     total = 0.0
@@ -162,7 +165,7 @@ def pilot_play(
     if oracle_samples:
         extras["oracle"] = ((), np.float32)
         scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
-    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras)
+    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras, held_column=held_column(env))
     pilot, rng = policy or pilot_for(env), np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high
     obs, info = env.reset(seed=seed)

@@ -20,6 +20,7 @@ class ObjectEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
     arena_half: float
     layout_columns: tuple[str, ...]  # the columns of reset(options={"layout": {"objects": ...}})
+    object_columns: tuple[str, ...]  # the columns of an observation's "objects" rows
 
     def _check_common(self, num_objects, render_mode) -> None:
         if not isinstance(num_objects, (int, np.integer)) or not 2 <= num_objects <= 8:

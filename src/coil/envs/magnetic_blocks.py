@@ -134,6 +134,7 @@ class MagneticBlocksEnv(ObjectEnv):
     LABELS = LABELS  # the names of info["labels"], in the paper's order
     arena_half = ARENA_HALF
     layout_columns = LAYOUT_COLUMNS
+    object_columns = OBJECT_COLUMNS
 
     def __init__(
         self,

@@ -115,6 +115,7 @@ class StackingBoxEnv(ObjectEnv):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
     arena_half = ARENA_HALF
     layout_columns = LAYOUT_COLUMNS
+    object_columns = OBJECT_COLUMNS
 
     def __init__(self, num_objects: int = 4, object_size: float = 1.0, render_mode: str | None = None):
         self._check_common(num_objects, render_mode)
