@@ -10,7 +10,7 @@ from torch.distributions.transforms import TanhTransform
 
 from coil.config import NetConfig
 from coil.buffer import Obs
-from coil.nets import Actor, FlatEncoder, ForwardModel, SetEncoder, SuccessorFeatures, TwinCritic, squashed_gaussian_log_prob
+from coil.nets import Actor, FlatEncoder, ForwardModel, OrderedEncoder, SetEncoder, SuccessorFeatures, TwinCritic, squashed_gaussian_log_prob
 
 D, DA, ACT = 9, 8, 4
 CFG = NetConfig(hidden=32, heads=4, attention_layers=2, mlp_layers=2)
@@ -143,6 +143,18 @@ def test_flat_encoder_for_plain_observations():
     out = enc(obs, torch.ones(5, 1))
     assert out.shape == (5, 4) and enc.out_dim == 4
     torch.testing.assert_close(out[:, :3], obs.objects[:, 0])
+
+
+def test_ordered_encoder_puts_a_then_b_then_the_others_by_index():
+    enc = OrderedEncoder(5, 3, 2, 1, NetConfig(encoder="ordered"))
+    objects, agent = torch.randn(6, 5, 3), torch.randn(6, 2)
+    goal = torch.tensor([[0, 1], [4, 2], [3, 0], [1, 4], [2, 3], [4, 0]])
+    out = enc(Obs(objects, agent, goal), torch.ones(6, 1))
+    assert out.shape == (6, enc.out_dim) and enc.out_dim == 5 * (3 + 2) + 2 + 1
+    for r, (a, b) in enumerate(goal.tolist()):
+        order = [a, b] + [i for i in range(5) if i not in (a, b)]
+        rows = [torch.cat([objects[r, i], objects[r, i, :2] - agent[r]]) for i in order]  # egocentric columns last
+        torch.testing.assert_close(out[r], torch.cat(rows + [agent[r], torch.ones(1)]))
 
 
 @pytest.mark.parametrize(

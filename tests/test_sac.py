@@ -12,7 +12,7 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
-from coil.sac import SAC, polyak_update
+from coil.sac import SAC, compute_loss_pi, compute_loss_q, polyak_update
 
 SMALL = NetConfig(hidden=32, heads=2, mlp_layers=2)
 
@@ -113,6 +113,25 @@ def test_state_dict_round_trip_continues_identically():
     torch.testing.assert_close(params(a), params(b), rtol=0, atol=0)
     obs, _ = env.reset(seed=1)
     np.testing.assert_array_equal(a.act(obs), b.act(obs))
+
+
+def test_an_actor_with_its_own_encoder_trains_it_and_leaves_the_critics_to_theirs():
+    env, buf = collect("coil/StackingBox-v0", 300)
+    net = NetConfig(hidden=16, heads=2, actor_encoder="own")
+    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), net, seed=0)
+    own = [p.detach().clone() for p in agent.actor.encoder.parameters()]
+    critic_encoder = [p.detach().clone() for p in agent.critic.encoder.parameters()]
+    batch = buf.sample(32, np.random.default_rng(0))
+    # the policy loss alone moves the actor's encoder and not the critics'
+    _, features, _ = compute_loss_q(agent.critic, agent.critic_target, agent.actor, agent.actor_encoder, batch._replace(action=agent.to_unit_action(batch.action)), batch.reward, agent.alpha, 0.9)
+    loss_pi, _ = compute_loss_pi(agent.actor, agent.critic, agent.actor.encoder(batch.obs), features, agent.alpha)
+    loss_pi.backward(inputs=agent.actor_params)
+    assert all(p.grad is not None for p in agent.actor.encoder.parameters())
+    assert all(p.grad is None for p in agent.critic.encoder.parameters())
+    agent.update(batch)
+    assert any(not torch.equal(p, q) for p, q in zip(agent.actor.encoder.parameters(), own))
+    assert any(not torch.equal(p, q) for p, q in zip(agent.critic.encoder.parameters(), critic_encoder))
+    assert "encoder.embed_object.0.weight" in agent.state_dict()["actor"]  # checkpointed with the actor
 
 
 def test_sac_runs_on_magnetic_blocks_observations():

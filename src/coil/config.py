@@ -51,10 +51,22 @@ def validate(config) -> None:
 class NetConfig:
     """The networks of Figure 2: set attention over objects, or plain MLPs for Box observations."""
 
+    encoder: str = param(
+        "attention",
+        "how networks read the objects: 'attention' (Figure 2, any number of objects) or 'ordered' (the rows of A, B, "
+        "then the others by index, concatenated for the MLP heads: fixed N, a baseline architecture)",
+        choices=("attention", "ordered"),
+    )
     hidden: int = param(64, "width of every hidden layer and of the attention embedding", 8, 4096, integer=True)
     heads: int = param(4, "attention heads (must divide hidden)", 1, 64, integer=True)
     attention_layers: int = param(1, "attention blocks of the goal queries over the objects", 1, 8, integer=True)
     mlp_layers: int = param(2, "hidden layers of each head (and of the plain MLPs)", 1, 8, integer=True)
+    actor_encoder: str = param(
+        "shared",
+        "'shared': the actor reads the critics' set encoder, detached (one encoding per state); 'own': the actor has "
+        "its own encoder, trained by the policy loss",
+        choices=("shared", "own"),
+    )
     egocentric: bool = param(
         True, "also give every object token its x, y relative to the agent's (columns 0-1 of both)", choices=(True, False)
     )

@@ -105,6 +105,30 @@ class SetEncoder(nn.Module):
         return query.flatten(1)  # (B, 2H)
 
 
+class OrderedEncoder(nn.Module):
+    """A plain alternative to attention: the rows of A, B and the other objects (by index),
+    concatenated with the agent's (and ``extra``) for the MLP heads. Tied to one number of
+    objects and to the order of the others. Egocentric positions as in :class:`SetEncoder`."""
+
+    def __init__(self, num_objects: int, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
+        super().__init__()
+        self.egocentric = config.egocentric
+        self.out_dim = num_objects * (object_dim + (2 if self.egocentric else 0)) + agent_dim + extra_dim
+
+    def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+        objects, agent, goal = obs
+        b, n, _ = objects.shape
+        if self.egocentric:
+            objects = torch.cat([objects, objects[..., :2] - agent[:, None, :2]], dim=-1)  # (B, N, D + 2)
+        index = torch.arange(n, device=objects.device).expand(b, n)
+        is_goal = (index.unsqueeze(1) == goal.unsqueeze(-1)).any(1)  # (B, N)
+        others = (index + n * is_goal).argsort(dim=1)[:, : n - 2]  # (B, N - 2) ascending, A and B last
+        order = torch.cat([goal, others], dim=1)  # (B, N)
+        rows = objects.gather(1, order.unsqueeze(-1).expand(-1, -1, objects.shape[-1]))  # (B, N, D')
+        parts = [rows.flatten(1), agent] + ([] if extra is None else [extra])
+        return torch.cat(parts, dim=-1)  # (B, N * D' + Da + E)
+
+
 class FlatEncoder(nn.Module):
     """For plain Box observations (stored as one 'object'): the inputs, concatenated."""
 
@@ -120,6 +144,8 @@ class FlatEncoder(nn.Module):
 def make_encoder(kind: str, dims: tuple[int, int, int], extra_dim: int, config: NetConfig) -> nn.Module:
     """``kind`` 'set' (object observations) or 'mlp' (plain ones); dims = (N, D, Da)."""
     n, d, da = dims
+    if kind == "set" and config.encoder == "ordered":
+        return OrderedEncoder(n, d, da, extra_dim, config)
     if kind == "set":
         return SetEncoder(d, da, extra_dim, config)
     if kind == "mlp":

@@ -1,10 +1,11 @@
 """Goal-conditioned Soft Actor-Critic (Haarnoja et al. 2018), the RL algorithm under COIL (AAAI-24,
 "Implementation Details": "for RL algorithm, we use SAC").
 
-Twin critics with Polyak-averaged targets, automatic entropy tuning (target entropy -|A|). The
-critics' set-attention encoder is shared with the actor, which reads its output detached, as in
-SAC-AE and DrQ (Yarats et al. 2021): the encoder learns from the critic loss only, and each update
-encodes a state once instead of once per network. The reward it optimises is not SAC's business:
+Twin critics with Polyak-averaged targets, automatic entropy tuning (target entropy -|A|). By
+default the critics' set-attention encoder is shared with the actor, which reads its output
+detached, as in SAC-AE and DrQ (Yarats et al. 2021): the encoder learns from the critic loss only,
+and each update encodes a state once instead of once per network. ``NetConfig.actor_encoder="own"``
+gives the actor an encoder of its own, trained by the policy loss. The reward it optimises is not SAC's business:
 ``update`` takes a function of the sampled batch (the env's reward, or an intrinsic reward
 computed at update time).
 """
@@ -42,13 +43,13 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
         torch._foreach_lerp_(target_params, params, tau)
 
 
-def compute_loss_q(critic, critic_target, actor, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma: float, generator=None):
+def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma: float, generator=None):
     """Soft Bellman error of both critics against the clipped double-Q target.
 
     Returns the loss, the (detached) state features the critic computed, and diagnostics."""
     with torch.no_grad():
         next_obs = batch.next_obs
-        a_next, logp_next = actor(critic.encoder(next_obs), generator=generator)  # (B, A), (B,)
+        a_next, logp_next = actor(actor_encoder(next_obs), generator=generator)  # (B, A), (B,)
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
         target = reward + gamma * (1.0 - batch.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
     features = critic.encoder(batch.obs)  # (B, F)
@@ -57,10 +58,11 @@ def compute_loss_q(critic, critic_target, actor, batch: Batch, reward: torch.Ten
     return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
 
 
-def compute_loss_pi(actor, critic, features: torch.Tensor, alpha: torch.Tensor, generator=None):
-    """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised), on detached state features."""
-    action, logp = actor(features, generator=generator)
-    q1, q2 = critic.heads(features, action)
+def compute_loss_pi(actor, critic, actor_features: torch.Tensor, critic_features: torch.Tensor, alpha: torch.Tensor, generator=None):
+    """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised); the critics' state features
+    come detached, the actor's are the same (shared encoder) or its own encoder's."""
+    action, logp = actor(actor_features, generator=generator)
+    q1, q2 = critic.heads(critic_features, action)
     return (alpha * logp - torch.min(q1, q2)).mean(), logp.detach()
 
 
@@ -100,6 +102,8 @@ class SAC:
 
         self.critic = TwinCritic(encoder(), a, net).to(self.device)
         self.actor = Actor(self.critic.encoder.out_dim, a, net).to(self.device)
+        if net.actor_encoder == "own":
+            self.actor.encoder = encoder().to(self.device)  # a submodule: in actor_params and the checkpoint
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -float(a) if config.target_entropy is None else float(config.target_entropy)
@@ -110,6 +114,10 @@ class SAC:
         self.critic_opt = _adam(self.critic_params, config.lr_critic)
         self.alpha_opt = _adam([self.log_alpha], config.lr_alpha)
         self.updates = 0
+
+    def actor_encoder(self, obs: Obs) -> torch.Tensor:
+        """The state features the actor reads."""
+        return (self.actor.encoder if self.net_config.actor_encoder == "own" else self.critic.encoder)(obs)
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -127,7 +135,7 @@ class SAC:
     @torch.no_grad()
     def act(self, obs, deterministic: bool = False) -> np.ndarray:
         """An action for one env observation, in the env's action units."""
-        features = self.critic.encoder(self.obs_to_tensors(obs))
+        features = self.actor_encoder(self.obs_to_tensors(obs))
         action, _ = self.actor(features, deterministic=deterministic, generator=self.generator)
         return (action[0] * self.action_scale + self.action_bias).cpu().numpy()
 
@@ -135,7 +143,7 @@ class SAC:
     def policy(self, obs: Obs) -> torch.Tensor:
         """Actions a ~ pi(. | s, g) for a batch of observations, in env units (for the successor
         features' TD targets)."""
-        action, _ = self.actor(self.critic.encoder(obs), generator=self.generator)
+        action, _ = self.actor(self.actor_encoder(obs), generator=self.generator)
         return action * self.action_scale + self.action_bias
 
     def to_unit_action(self, env_action: torch.Tensor) -> torch.Tensor:
@@ -153,13 +161,14 @@ class SAC:
         alpha = self.alpha
 
         loss_q, features, info = compute_loss_q(
-            self.critic, self.critic_target, self.actor, batch, reward, alpha, self.config.gamma, self.generator
+            self.critic, self.critic_target, self.actor, self.actor_encoder, batch, reward, alpha, self.config.gamma, self.generator
         )
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()
         self.critic_opt.step()
 
-        loss_pi, logp = compute_loss_pi(self.actor, self.critic, features, alpha, self.generator)
+        actor_features = self.actor.encoder(batch.obs) if self.net_config.actor_encoder == "own" else features
+        loss_pi, logp = compute_loss_pi(self.actor, self.critic, actor_features, features, alpha, self.generator)
         self.actor_opt.zero_grad(set_to_none=True)
         loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
         self.actor_opt.step()
