@@ -65,7 +65,7 @@ def test_counterfactual_states_come_from_stored_object_rows_only():
 
 
 def test_counterfactual_b_is_a_free_object_and_a_held_b_keeps_its_state():
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=50), held_column=3)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=50), object_columns=("x", "y", "z", "held"))
     for t in range(30):
         obs = fake_obs(t)
         obs["objects"][:, 3] = [1.0, 0.0, 0.0]  # object 0 is held in every stored state

@@ -252,3 +252,31 @@ def test_pilot_play_records_magnetic_blocks_labels_of_the_next_state():
     assert onset.any() and labels[onset, names.index("Connect-AB")].all()
     # No-Event is exactly "no other label"
     np.testing.assert_array_equal(labels[:, 0], ~labels[:, 1:].any(axis=1))
+
+
+def test_settled_counterfactual_levels_match_the_simulators_intervention():
+    """Box 2 on box 1 on box 0, box 3 apart: moving box k elsewhere, the levels `settle` gives
+    every box are the ones the simulator's own intervention shows."""
+    from coil.buffer import ReplayBuffer
+    from coil.config import BufferConfig
+    from coil.rewards import counterfactual_objects
+
+    env = gym.make("coil/StackingBox-v0", num_objects=4).unwrapped
+    layout = {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [1.2, 1.2], [-2.0, -2.0]]), "agent": np.array([1.2, 0.0])}
+    obs, _ = env.reset(seed=0, options={"goal": (1, 0), "layout": layout})
+    for goal in ((1, 0), (2, 1)):  # 1 onto 0, then 2 onto the stack
+        env._set_goal(goal)
+        obs = env._observation()
+        for _ in range(12):
+            obs, *_ = env.step(stacking_pilot(obs))
+        obs, *_ = env.step(np.array([0.0, 0.0, -1.0], dtype=np.float32))  # let go
+    assert list(env._support) == [-1, 0, 1, -1]
+    state = env.get_state()
+    buf = ReplayBuffer(4, 6, 3, 3, BufferConfig(capacity=4, settle=True), object_columns=env.object_columns)
+    elsewhere = np.array([2.0, 2.0, 0, 0, 0, 0], dtype=np.float32)
+    buf.add({**obs, "objects": np.tile(elsewhere, (4, 1))}, np.zeros(3, np.float32), 0.0, obs, False)  # the only row to draw
+    objects = torch.as_tensor(obs["objects"]).unsqueeze(0)
+    for k in range(4):
+        settled = counterfactual_objects(buf, objects, torch.tensor([k]), 1, np.random.default_rng(0))[0, 0]
+        env.set_state(env.intervene(state, k, elsewhere))
+        np.testing.assert_allclose(settled[:, 2].numpy(), env._observation()["objects"][:, 2], err_msg=f"moving box {k}")

@@ -69,11 +69,10 @@ def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.r
     return goal
 
 
-def held_column(env) -> int | None:
-    """The object column of a coil env's observation that flags the object the agent holds (None
-    for envs without one)."""
-    columns = getattr(env.unwrapped, "object_columns", ())
-    return columns.index("held") if "held" in columns else None
+def object_columns(env) -> tuple[str, ...]:
+    """The names of a coil env's object columns (empty for other envs). The intervention reads
+    "held" (and "z" with ``BufferConfig.settle``) from them."""
+    return tuple(getattr(env.unwrapped, "object_columns", ()))
 
 
 class ReplayBuffer:
@@ -95,10 +94,11 @@ class ReplayBuffer:
         config: BufferConfig = BufferConfig(),
         extras: dict[str, tuple[tuple[int, ...], np.dtype]] | None = None,
         device: str | torch.device = "cpu",
-        held_column: int | None = None,
+        object_columns: tuple[str, ...] = (),
     ):
         self.config = config
-        self.held_column = held_column  # the object column that flags "held by the agent", if any
+        self.object_columns = tuple(object_columns)  # names of the object columns, where known (coil's envs)
+        self.held_column = self.object_columns.index("held") if "held" in self.object_columns else None
         self.capacity = c = config.capacity
         self.device = torch.device(device)
         self.objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
@@ -177,7 +177,7 @@ class ReplayBuffer:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
         ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
-        noise of ``noise_std`` to o_B. Where objects can be held (``held_column``), B elsewhere is
+        noise of ``noise_std`` to o_B. Where objects can be held (a "held" column), B elsewhere is
         a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,
         so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
         held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
@@ -197,7 +197,7 @@ class ReplayBuffer:
     @classmethod
     def for_spaces(cls, observation_space, action_space, config: BufferConfig = BufferConfig(), **kwargs) -> "ReplayBuffer":
         """A buffer shaped for an env: a coil Dict observation, or a plain Box observation.
-        (Pass ``held_column=held_column(env)`` for coil's envs.)"""
+        (Pass ``object_columns=object_columns(env)`` for coil's envs.)"""
         from gymnasium import spaces
 
         if isinstance(observation_space, spaces.Dict):

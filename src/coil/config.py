@@ -109,6 +109,12 @@ class BufferConfig:
         choices=("buffer", "gaussian"),
     )
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
+    settle: bool = param(
+        False,
+        "objects resting on a moved B drop with it gone (by B's level + 1) and B lands on the floor, as in the "
+        "simulator's intervention (envs with a 'z' column)",
+        choices=(True, False),
+    )
     relabel: float = param(
         0.0,
         "fraction of each sampled batch whose goal (A, B) is replaced by a random pair, so every transition teaches "

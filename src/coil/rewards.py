@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from coil.buffer import Batch, Obs, ReplayBuffer, held_column
+from coil.buffer import Batch, Obs, ReplayBuffer, object_columns
 from coil.config import METHODS, BufferConfig, NetConfig, RewardConfig
 from coil.envs.pilots import pilot_for
 from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp
@@ -46,6 +46,37 @@ def intervene(objects: torch.Tensor, index: torch.Tensor, o_cf: torch.Tensor) ->
     out = objects.unsqueeze(1).repeat(1, k, 1, 1)  # (B, K, N, D)
     rows = torch.arange(b, device=objects.device)
     out[rows, :, index] = o_cf  # (B, K, D) into object ``index`` of every copy
+    return out
+
+
+def settle(objects_cf: torch.Tensor, objects: torch.Tensor, index: torch.Tensor, z: int, held: int | None) -> torch.Tensor:
+    """With B moved away, what rested on it drops by B's level + 1, and B itself lands on the floor,
+    as the simulator's intervention has it (``StackingBoxEnv.intervene``). A stacked object sits at
+    its support's x, y, so B's stack is what shares B's x, y at a higher level and is not held.
+
+    objects_cf (B, K, N, D) from :func:`intervene`, objects (B, N, D) the factual ones -> (B, K, N, D)."""
+    o_b = gather_object(objects, index)  # (B, D)
+    same_xy = ((objects[..., :2] - o_b[:, None, :2]).abs() < 1e-3).all(-1)  # (B, N)
+    above = same_xy & (objects[..., z] > o_b[:, None, z] + 0.5)
+    if held is not None:
+        above &= objects[..., held] < 0.5
+    out = objects_cf.clone()
+    out[..., z] -= above.unsqueeze(1) * (o_b[:, None, None, z] + 1.0)  # (B, K, N)
+    rows = torch.arange(len(index), device=objects.device)
+    moved = ~(objects_cf[rows, :, index] == o_b.unsqueeze(1)).all(-1)  # (B, K): a held B stays put
+    out[rows, :, index, z] = torch.where(moved, 0.0, o_b[:, None, z])
+    out[..., z] = torch.where(moved[:, :, None], out[..., z], objects[:, None, :, z])
+    return out
+
+
+def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, index: torch.Tensor, k: int, rng) -> torch.Tensor:
+    """The K counterfactual states of each row, B replaced by the buffer's intervention (and, with
+    ``BufferConfig.settle``, the stack on B dropped): (B, N, D) -> (B, K, N, D)."""
+    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng)  # (B, K, D)
+    out = intervene(objects, index, o_cf)
+    z = buffer.object_columns.index("z") if "z" in buffer.object_columns else None
+    if buffer.config.settle and z is not None:
+        out = settle(out, objects, index, z, buffer.held_column)
     return out
 
 
@@ -165,7 +196,7 @@ def pilot_play(
     if oracle_samples:
         extras["oracle"] = ((), np.float32)
         scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
-    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras, held_column=held_column(env))
+    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras, object_columns=object_columns(env))
     pilot, rng = policy or pilot_for(env), np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high
     obs, info = env.reset(seed=seed)
@@ -269,8 +300,7 @@ class ForwardReward(RewardModule):
         if not self.counterfactual:
             return prediction_error(o_a_next, self.model(batch.obs, batch.action))
         k = self.config.counterfactuals
-        o_b_cf = self.buffer.counterfactual(gather_object(batch.objects, batch.goal[:, 1]), k, self.rng)  # (B, K, D)
-        obs_cf = _repeat_obs(batch.obs, intervene(batch.objects, batch.goal[:, 1], o_b_cf))
+        obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal[:, 1], k, self.rng))
         pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
         return coil_forward_reward(o_a_next, pred_cf)
 
@@ -314,8 +344,7 @@ class SuccessorReward(RewardModule):
         if not self.counterfactual:
             return prediction_error(self.psi(batch.next_obs, action), psi)
         k = self.config.counterfactuals
-        o_b_cf = self.buffer.counterfactual(gather_object(batch.objects, batch.goal[:, 1]), k, self.rng)  # (B, K, D)
-        obs_cf = _repeat_obs(obs, intervene(batch.objects, batch.goal[:, 1], o_b_cf))
+        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, batch.objects, batch.goal[:, 1], k, self.rng))
         psi_cf = self.psi(obs_cf, action.repeat_interleave(k, 0)).view(len(psi), k, -1)  # (B, K, d)
         return coil_sf_reward(psi, psi_cf)
 

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 import coil.envs  # noqa: F401  (registers the environments)
-from coil.buffer import ReplayBuffer, held_column
+from coil.buffer import ReplayBuffer, object_columns
 from coil.config import RunConfig
 from coil.rewards import counterfactual_rows, make_reward, oracle_reward
 from coil.sac import SAC
@@ -84,7 +84,7 @@ class Run:
         self.oracle = c.train.method == "oracle"
         extras = {"oracle": ((), np.float32)} if self.oracle else None
         self.buffer = ReplayBuffer.for_spaces(
-            self.env.observation_space, self.env.action_space, c.buffer, extras=extras, device=c.sac.device, held_column=held_column(self.env)
+            self.env.observation_space, self.env.action_space, c.buffer, extras=extras, device=c.sac.device, object_columns=object_columns(self.env)
         )
         self.scratch_env = make_env(c.train) if self.oracle else None  # replays interventions
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
