@@ -74,6 +74,9 @@ def test_counterfactual_b_is_a_free_object_and_a_held_b_keeps_its_state():
     cf = buf.counterfactual(o_b, k=40, rng=np.random.default_rng(0))
     torch.testing.assert_close(cf[0], o_b[0].expand(40, 4))  # held: not moved
     assert (cf[1, :, 3] == 0).all() and len({tuple(r) for r in cf[1].tolist()}) > 10  # elsewhere, free
+    buf.config = BufferConfig(capacity=50, move_held=True)  # the paper's plain sampling moves it too
+    cf = buf.counterfactual(o_b, k=40, rng=np.random.default_rng(0))
+    assert (cf[0, :, 3] == 0).all() and len({tuple(r) for r in cf[0].tolist()}) > 10
 
 
 def test_gaussian_intervention_perturbs_o_b():

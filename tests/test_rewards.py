@@ -177,6 +177,7 @@ def test_a_held_b_is_never_moved_though_the_freed_cursor_would_grab_a():
     moved.step(hold)
     assert moved._held == 0  # freed, the cursor grabs A
     assert oracle_reward(scratch, state, hold, next_obs, 0, 1, elsewhere) == 0.0
+    assert oracle_reward(scratch, state, hold, next_obs, 0, 1, elsewhere, move_held=True) > 0.1  # the paper's plain sampling
 
 
 def test_oracle_on_magnetic_blocks_sees_the_weight_of_a_connected_block():

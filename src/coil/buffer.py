@@ -191,6 +191,8 @@ class ReplayBuffer:
         if self.held_column is None:
             return o_cf
         o_cf[..., self.held_column] = 0.0
+        if self.config.move_held:
+            return o_cf
         held = o_b[:, self.held_column] > 0.5  # (B,)
         return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
 

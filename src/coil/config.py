@@ -109,6 +109,12 @@ class BufferConfig:
         choices=("buffer", "gaussian"),
     )
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
+    move_held: bool = param(
+        False,
+        "also move a B the agent holds (the paper's plain sampling); by default a held B keeps its state, since "
+        "moving it frees the agent's grip, which rewards holding B over A",
+        choices=(True, False),
+    )
     settle: bool = param(
         False,
         "objects resting on a moved B drop with it gone (by B's level + 1) and B lands on the floor, as in the "

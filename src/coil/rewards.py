@@ -157,12 +157,12 @@ def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.
     return np.asarray(obs["objects"])[rng.integers(0, len(obs["objects"]), k)]
 
 
-def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray) -> float:
+def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False) -> float:
     """The simulator's counterfactual reward (the ground truth the learned rewards estimate):
     from snapshot ``state``, put B at each of the K object rows ``o_b_cf`` (K, D), step a scratch
     copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2. A held B
-    is never moved (see :meth:`ReplayBuffer.counterfactual`): its reward is 0."""
-    if state.get("held") == b:
+    is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held`` moves it): its reward is 0."""
+    if state.get("held") == b and not move_held:
         return 0.0
     env = scratch_env.unwrapped
     o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)

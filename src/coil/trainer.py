@@ -259,7 +259,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if run.oracle:
             rows = counterfactual_rows(buffer, obs, c.reward.counterfactuals, run.rng)  # (K, D)
             a_idx, b_idx = (int(g) for g in obs["goal"])
-            extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows)}
+            extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows, c.buffer.move_held)}
         buffer.add(obs, action, r, next_obs, terminated, extras)
         obs = env.reset()[0] if terminated or truncated else next_obs  # a new goal every episode
         run.step += 1
