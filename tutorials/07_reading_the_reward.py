@@ -126,12 +126,12 @@ plt.show()
 #
 # | label | exact one-step | COIL-Forward | COIL-SF |
 # |---|---:|---:|---:|
-# | No-Event | 0.010 | 0.20 | 0.35 |
-# | Grab-A | 0.32 | 0.57 | 0.94 |
-# | Grab-B | 0.06 | 0.01 | 0.22 |
+# | No-Event | 0.010 | 0.21 | 0.36 |
+# | Grab-A | 0.32 | 0.60 | 0.83 |
+# | Grab-B | 0.06 | 0.01 | 0.25 |
 # | Connect-AB | 1.0 | 1.0 | 1.0 |
-# | Connect-AX | 0.011 | 0.58 | 0.76 |
-# | Connect-BX | 0.010 | 0.23 | 0.86 |
+# | Connect-AX | 0.011 | 0.66 | 0.66 |
+# | Connect-BX | 0.010 | 0.36 | 0.83 |
 #
 # - The **exact one-step** reward is the cleanest: B's position changes A's very next state almost
 #   only when they connect, or while A is pushed with B attached. Its Grab-A value comes from the
@@ -139,7 +139,7 @@ plt.show()
 # - **COIL-Forward** learns that one-step quantity and ranks Connect-AB first, with a blurrier
 #   picture: its model has to guess, from data, where magnetism would have acted.
 # - **COIL-SF** asks whether B changes A's *future* under the policy. Under the pilot, which
-#   always heads for B, it does almost everywhere: holding A (0.94) nearly as much as touching B,
+#   always heads for B, it does almost everywhere: holding A (0.83) nearly as much as touching B,
 #   and even after A has connected to the wrong block, because the pilot then carries the wrong
 #   compound to B. The paper's Table 1 comes from a *trained* agent's own policy, for which the
 #   wrong connections scored low (0.03 and 0.10); under this stand-in policy they do not. Which
