@@ -79,6 +79,22 @@ def test_counterfactual_b_is_a_free_object_and_a_held_b_keeps_its_state():
     assert (cf[0, :, 3] == 0).all() and len({tuple(r) for r in cf[0].tolist()}) > 10
 
 
+def test_counterfactual_b_can_be_kept_away_from_a():
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=200, min_distance=2.0))
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # objects spread over [-3, 3]^2
+        objects = np.zeros((3, 4), np.float32)
+        objects[:, :2] = rng.uniform(-3, 3, (3, 2))
+        buf.add({"objects": objects, "agent": np.zeros(2, np.float32), "goal": np.array([0, 1])}, np.zeros(2, np.float32), 0.0, {"objects": objects, "agent": np.zeros(2, np.float32), "goal": np.array([0, 1])}, False)
+    o_a = torch.zeros(50, 4)
+    o_a[:, :2] = torch.from_numpy(rng.uniform(-3, 3, (50, 2)).astype(np.float32))
+    cf = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng, o_a=o_a)
+    distance = (cf[..., :2] - o_a[:, None, :2]).norm(dim=-1)
+    assert cf.shape == (50, 4, 4) and (distance >= 2.0).all()
+    anywhere = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng)  # without A: anywhere
+    assert ((anywhere[..., :2] - o_a[:, None, :2]).norm(dim=-1) < 2.0).any()
+
+
 def test_gaussian_intervention_perturbs_o_b():
     buf = filled(capacity=8, steps=8, intervention="gaussian", noise_std=0.5)
     o_b = torch.arange(40, dtype=torch.float32).reshape(10, 4)

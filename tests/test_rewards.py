@@ -278,6 +278,6 @@ def test_settled_counterfactual_levels_match_the_simulators_intervention():
     buf.add({**obs, "objects": np.tile(elsewhere, (4, 1))}, np.zeros(3, np.float32), 0.0, obs, False)  # the only row to draw
     objects = torch.as_tensor(obs["objects"]).unsqueeze(0)
     for k in range(4):
-        settled = counterfactual_objects(buf, objects, torch.tensor([k]), 1, np.random.default_rng(0))[0, 0]
+        settled = counterfactual_objects(buf, objects, torch.tensor([[(k + 1) % 4, k]]), 1, np.random.default_rng(0))[0, 0]
         env.set_state(env.intervene(state, k, elsewhere))
         np.testing.assert_allclose(settled[:, 2].numpy(), env._observation()["objects"][:, 2], err_msg=f"moving box {k}")

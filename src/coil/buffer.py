@@ -173,17 +173,20 @@ class ReplayBuffer:
         which = rng.integers(0, self.objects.shape[1], size=n)
         return self._tensor(self.objects[rows, which].reshape(*shape, -1))
 
-    def counterfactual(self, o_b: torch.Tensor, k: int, rng: np.random.Generator) -> torch.Tensor:
+    def counterfactual(self, o_b: torch.Tensor, k: int, rng: np.random.Generator, o_a: torch.Tensor | None = None) -> torch.Tensor:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
         ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
-        noise of ``noise_std`` to o_B. Where objects can be held (a "held" column), B elsewhere is
+        noise of ``noise_std`` to o_B; with ``min_distance`` and A's states ``o_a`` (B, D), buffer
+        draws keep that far from A in x, y. Where objects can be held (a "held" column), B elsewhere is
         a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,
         so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
         held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
         over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run).
         """
-        if self.config.intervention == "buffer":
+        if self.config.intervention == "buffer" and self.config.min_distance > 0 and o_a is not None:
+            o_cf = self.sample_away_from(o_a, k, rng)  # (B, K, D)
+        elif self.config.intervention == "buffer":
             o_cf = self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
         else:
             noise = torch.from_numpy(rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
@@ -195,6 +198,15 @@ class ReplayBuffer:
             return o_cf
         held = o_b[:, self.held_column] > 0.5  # (B,)
         return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
+
+    def sample_away_from(self, o_a: torch.Tensor, k: int, rng: np.random.Generator, tries: int = 8) -> torch.Tensor:
+        """K object states per row drawn from the buffer at least ``min_distance`` from o_a in x, y:
+        the first K of ``tries * K`` draws that are far enough (the farthest ones if too few are)."""
+        candidates = self.sample_object_states((o_a.shape[0], tries * k), rng)  # (B, M, D)
+        distance = (candidates[..., :2] - o_a[:, None, :2]).norm(dim=-1)  # (B, M)
+        near = distance < self.config.min_distance
+        order = torch.argsort(near.float() - distance * 1e-6 * near, dim=1, stable=True)[:, :k]  # far ones first, in draw order
+        return candidates.gather(1, order.unsqueeze(-1).expand(-1, -1, candidates.shape[-1]))  # (B, K, D)
 
     @classmethod
     def for_spaces(cls, observation_space, action_space, config: BufferConfig = BufferConfig(), **kwargs) -> "ReplayBuffer":

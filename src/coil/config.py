@@ -109,6 +109,13 @@ class BufferConfig:
         choices=("buffer", "gaussian"),
     )
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
+    min_distance: float = param(
+        0.0,
+        "draw counterfactual B states at least this far (x, y, world units) from A, so that 'B elsewhere' cannot stage "
+        "an interaction of its own (a B placed in A's path); 0 draws anywhere, as the paper does",
+        0.0,
+        100.0,
+    )
     move_held: bool = param(
         False,
         "also move a B the agent holds (the paper's plain sampling); by default a held B keeps its state, since "

@@ -69,10 +69,11 @@ def settle(objects_cf: torch.Tensor, objects: torch.Tensor, index: torch.Tensor,
     return out
 
 
-def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, index: torch.Tensor, k: int, rng) -> torch.Tensor:
-    """The K counterfactual states of each row, B replaced by the buffer's intervention (and, with
-    ``BufferConfig.settle``, the stack on B dropped): (B, N, D) -> (B, K, N, D)."""
-    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng)  # (B, K, D)
+def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, goal: torch.Tensor, k: int, rng) -> torch.Tensor:
+    """The K counterfactual states of each row, B (``goal[:, 1]``) replaced by the buffer's
+    intervention (and, with ``BufferConfig.settle``, the stack on B dropped): (B, N, D) -> (B, K, N, D)."""
+    index = goal[:, 1]
+    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng, o_a=gather_object(objects, goal[:, 0]))  # (B, K, D)
     out = intervene(objects, index, o_cf)
     z = buffer.object_columns.index("z") if "z" in buffer.object_columns else None
     if buffer.config.settle and z is not None:
@@ -152,6 +153,10 @@ def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
 def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.Generator) -> np.ndarray:
     """K states for B, for the oracle: from the buffer (in distribution, as the learned rewards
     draw them), or from the current observation's objects while the buffer is empty. (K, D)"""
+    if len(buffer) and buffer.config.min_distance > 0:
+        a = int(obs["goal"][0])
+        o_a = torch.as_tensor(np.asarray(obs["objects"][a], dtype=np.float32), device=buffer.device).unsqueeze(0)
+        return buffer.sample_away_from(o_a, k, rng)[0].cpu().numpy()
     if len(buffer):
         return buffer.sample_object_states((k,), rng).cpu().numpy()
     return np.asarray(obs["objects"])[rng.integers(0, len(obs["objects"]), k)]
@@ -300,7 +305,7 @@ class ForwardReward(RewardModule):
         if not self.counterfactual:
             return prediction_error(o_a_next, self.model(batch.obs, batch.action))
         k = self.config.counterfactuals
-        obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal[:, 1], k, self.rng))
+        obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng))
         pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
         return coil_forward_reward(o_a_next, pred_cf)
 
@@ -344,7 +349,7 @@ class SuccessorReward(RewardModule):
         if not self.counterfactual:
             return prediction_error(self.psi(batch.next_obs, action), psi)
         k = self.config.counterfactuals
-        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, batch.objects, batch.goal[:, 1], k, self.rng))
+        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng))
         psi_cf = self.psi(obs_cf, action.repeat_interleave(k, 0)).view(len(psi), k, -1)  # (B, K, d)
         return coil_sf_reward(psi, psi_cf)
 
