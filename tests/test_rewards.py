@@ -281,3 +281,18 @@ def test_settled_counterfactual_levels_match_the_simulators_intervention():
         settled = counterfactual_objects(buf, objects, torch.tensor([[(k + 1) % 4, k]]), 1, np.random.default_rng(0))[0, 0]
         env.set_state(env.intervene(state, k, elsewhere))
         np.testing.assert_allclose(settled[:, 2].numpy(), env._observation()["objects"][:, 2], err_msg=f"moving box {k}")
+
+
+def test_the_oracles_counterfactual_rows_follow_the_buffers_intervention():
+    from coil.buffer import ReplayBuffer, object_columns
+    from coil.config import BufferConfig
+    from coil.rewards import counterfactual_rows
+
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    obs, _ = env.reset(seed=0, options={"goal": (0, 1)})
+    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=10, intervention="gaussian", noise_std=0.1), object_columns=object_columns(env))
+    buf.add(obs, np.zeros(3, np.float32), 0.0, obs, False)
+    rows = counterfactual_rows(buf, obs, 200, np.random.default_rng(0))
+    assert rows.shape == (200, 6)
+    np.testing.assert_allclose(rows[:, :2].mean(0), obs["objects"][1, :2], atol=0.03)  # around B itself
+    assert 0.07 < rows[:, 0].std() < 0.13

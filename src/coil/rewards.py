@@ -151,15 +151,15 @@ def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
 
 
 def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.Generator) -> np.ndarray:
-    """K states for B, for the oracle: from the buffer (in distribution, as the learned rewards
-    draw them), or from the current observation's objects while the buffer is empty. (K, D)"""
-    if len(buffer) and buffer.config.min_distance > 0:
-        a = int(obs["goal"][0])
-        o_a = torch.as_tensor(np.asarray(obs["objects"][a], dtype=np.float32), device=buffer.device).unsqueeze(0)
-        return buffer.sample_away_from(o_a, k, rng)[0].cpu().numpy()
-    if len(buffer):
-        return buffer.sample_object_states((k,), rng).cpu().numpy()
-    return np.asarray(obs["objects"])[rng.integers(0, len(obs["objects"]), k)]
+    """K states for B, for the oracle, drawn as the learned rewards draw them
+    (:meth:`ReplayBuffer.counterfactual`), or from the current observation's objects while the
+    buffer is empty. (K, D)"""
+    objects = np.asarray(obs["objects"], dtype=np.float32)
+    if not len(buffer):
+        return objects[rng.integers(0, len(objects), k)]
+    a, b = (int(g) for g in obs["goal"])
+    o = torch.as_tensor(objects, device=buffer.device)
+    return buffer.counterfactual(o[b : b + 1], k, rng, o_a=o[a : a + 1])[0].cpu().numpy()
 
 
 def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False) -> float:
