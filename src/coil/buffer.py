@@ -99,6 +99,7 @@ class ReplayBuffer:
         self.config = config
         self.object_columns = tuple(object_columns)  # names of the object columns, where known (coil's envs)
         self.held_column = self.object_columns.index("held") if "held" in self.object_columns else None
+        self.z_column = self.object_columns.index("z") if "z" in self.object_columns else None  # stack level
         self.capacity = c = config.capacity
         self.device = torch.device(device)
         self.objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
@@ -185,7 +186,7 @@ class ReplayBuffer:
         over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run).
         """
         if self.config.intervention == "buffer" and self.config.min_distance > 0 and o_a is not None:
-            o_cf = self.sample_away_from(o_a, k, rng)  # (B, K, D)
+            o_cf = self._sample_away_from(o_a, k, rng)  # (B, K, D)
         elif self.config.intervention == "buffer":
             o_cf = self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
         else:
@@ -199,7 +200,7 @@ class ReplayBuffer:
         held = o_b[:, self.held_column] > 0.5  # (B,)
         return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
 
-    def sample_away_from(self, o_a: torch.Tensor, k: int, rng: np.random.Generator, tries: int = 8) -> torch.Tensor:
+    def _sample_away_from(self, o_a: torch.Tensor, k: int, rng: np.random.Generator, tries: int = 8) -> torch.Tensor:
         """K object states per row drawn from the buffer at least ``min_distance`` from o_a in x, y:
         the first K of ``tries * K`` draws that are far enough (the farthest ones if too few are)."""
         candidates = self.sample_object_states((o_a.shape[0], tries * k), rng)  # (B, M, D)

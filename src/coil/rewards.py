@@ -60,12 +60,11 @@ def settle(objects_cf: torch.Tensor, objects: torch.Tensor, index: torch.Tensor,
     above = same_xy & (objects[..., z] > o_b[:, None, z] + 0.5)
     if held is not None:
         above &= objects[..., held] < 0.5
-    out = objects_cf.clone()
-    out[..., z] -= above.unsqueeze(1) * (o_b[:, None, None, z] + 1.0)  # (B, K, N)
     rows = torch.arange(len(index), device=objects.device)
     moved = ~(objects_cf[rows, :, index] == o_b.unsqueeze(1)).all(-1)  # (B, K): a held B stays put
+    out = objects_cf.clone()
+    out[..., z] -= (moved.unsqueeze(-1) & above.unsqueeze(1)) * (o_b[:, None, None, z] + 1.0)  # (B, K, N)
     out[rows, :, index, z] = torch.where(moved, 0.0, o_b[:, None, z])
-    out[..., z] = torch.where(moved[:, :, None], out[..., z], objects[:, None, :, z])
     return out
 
 
@@ -75,9 +74,8 @@ def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, goal: to
     index = goal[:, 1]
     o_cf = buffer.counterfactual(gather_object(objects, index), k, rng, o_a=gather_object(objects, goal[:, 0]))  # (B, K, D)
     out = intervene(objects, index, o_cf)
-    z = buffer.object_columns.index("z") if "z" in buffer.object_columns else None
-    if buffer.config.settle and z is not None:
-        out = settle(out, objects, index, z, buffer.held_column)
+    if buffer.config.settle and buffer.z_column is not None:
+        out = settle(out, objects, index, buffer.z_column, buffer.held_column)
     return out
 
 

@@ -104,6 +104,7 @@ class SAC:
         self.actor = Actor(self.critic.encoder.out_dim, a, net).to(self.device)
         if net.actor_encoder == "own":
             self.actor.encoder = encoder().to(self.device)  # a submodule: in actor_params and the checkpoint
+        self.actor_encoder = self.actor.encoder if net.actor_encoder == "own" else self.critic.encoder  # what the actor reads
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -float(a) if config.target_entropy is None else float(config.target_entropy)
@@ -114,10 +115,6 @@ class SAC:
         self.critic_opt = _adam(self.critic_params, config.lr_critic)
         self.alpha_opt = _adam([self.log_alpha], config.lr_alpha)
         self.updates = 0
-
-    def actor_encoder(self, obs: Obs) -> torch.Tensor:
-        """The state features the actor reads."""
-        return (self.actor.encoder if self.net_config.actor_encoder == "own" else self.critic.encoder)(obs)
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -167,7 +164,7 @@ class SAC:
         loss_q.backward()
         self.critic_opt.step()
 
-        actor_features = self.actor.encoder(batch.obs) if self.net_config.actor_encoder == "own" else features
+        actor_features = features if self.actor_encoder is self.critic.encoder else self.actor_encoder(batch.obs)
         loss_pi, logp = compute_loss_pi(self.actor, self.critic, actor_features, features, alpha, self.generator)
         self.actor_opt.zero_grad(set_to_none=True)
         loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
