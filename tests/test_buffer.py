@@ -104,6 +104,18 @@ def test_gaussian_intervention_perturbs_o_b():
     assert abs(noise.mean().item()) < 0.02 and noise.std().item() == pytest.approx(0.5, rel=0.05)
 
 
+def test_position_noise_moves_only_x_and_y_and_needs_them():
+    columns = ("x", "y", "z", "held")
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(intervention="gaussian", noise_std=0.5, noise_on="position"), object_columns=columns)
+    o_b = torch.tensor([[1.0, -1.0, 2.0, 0.0]]).repeat(10, 1)
+    cf = buf.counterfactual(o_b, k=200, rng=np.random.default_rng(0))
+    noise = cf - o_b[:, None]
+    assert noise[..., :2].std().item() == pytest.approx(0.5, rel=0.05)
+    assert (noise[..., 2:] == 0).all()  # B keeps its level and is not held
+    with pytest.raises(ValueError, match="'x' and 'y'"):
+        ReplayBuffer(3, 4, 2, 2, BufferConfig(intervention="gaussian", noise_on="position"))
+
+
 def test_relabelled_goals_are_uniform_over_ordered_pairs_and_leave_the_rest_of_the_row():
     buf = filled(capacity=50, steps=30)
     kept = buf.sample(4000, np.random.default_rng(3))

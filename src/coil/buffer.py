@@ -100,6 +100,12 @@ class ReplayBuffer:
         self.object_columns = tuple(object_columns)  # names of the object columns, where known (coil's envs)
         self.held_column = self.object_columns.index("held") if "held" in self.object_columns else None
         self.z_column = self.object_columns.index("z") if "z" in self.object_columns else None  # stack level
+        self.noise_mask = np.ones(object_dim, dtype=np.float32)  # the columns the gaussian intervention perturbs
+        if config.noise_on == "position":
+            if not {"x", "y"} <= set(self.object_columns):
+                raise ValueError(f"BufferConfig.noise_on='position' needs objects with 'x' and 'y' columns, got {self.object_columns}")
+            self.noise_mask[:] = 0.0
+            self.noise_mask[[self.object_columns.index("x"), self.object_columns.index("y")]] = 1.0
         self.capacity = c = config.capacity
         self.device = torch.device(device)
         self.objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
@@ -178,7 +184,7 @@ class ReplayBuffer:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
         ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
-        noise of ``noise_std`` to o_B; with ``min_distance`` and A's states ``o_a`` (B, D), buffer
+        noise of ``noise_std`` to o_B (to its x, y only with ``noise_on='position'``); with ``min_distance`` and A's states ``o_a`` (B, D), buffer
         draws keep that far from A in x, y. Where objects can be held (a "held" column), B elsewhere is
         a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,
         so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
@@ -190,7 +196,7 @@ class ReplayBuffer:
         elif self.config.intervention == "buffer":
             o_cf = self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
         else:
-            noise = torch.from_numpy(rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
+            noise = torch.from_numpy(self.noise_mask * rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
             o_cf = o_b.unsqueeze(1) + self.config.noise_std * noise.to(o_b.device)  # (B, K, D)
         if self.held_column is None:
             return o_cf

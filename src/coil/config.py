@@ -109,6 +109,12 @@ class BufferConfig:
         choices=("buffer", "gaussian"),
     )
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
+    noise_on: str = param(
+        "all",
+        "which columns of o_B the 'gaussian' intervention perturbs: 'all' (o_B plus noise, as the paper says) or "
+        "'position' (x and y only: B moved a little, its level, velocity and the rest kept; envs with x, y columns)",
+        choices=("all", "position"),
+    )
     min_distance: float = param(
         0.0,
         "draw counterfactual B states at least this far (x, y, world units) from A, so that 'B elsewhere' cannot stage "
