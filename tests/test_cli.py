@@ -109,5 +109,17 @@ def test_analyze_prints_the_label_table_of_a_magnetic_blocks_run_and_refuses_sta
     assert main(["train", "--steps", "60", "--eval-every", "60", "--eval-episodes", "1", "--sac-warmup-steps", "50",
                  "--net-hidden", "16", "--net-heads", "2", "--out", str(sb), "--quiet"]) == 0
     capsys.readouterr()
-    assert main(["analyze", str(sb)]) == 2
+    assert main(["analyze", str(sb), "--episodes", "1", "--oracle", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "| Place-AB |" in out and "exact counterfactual reward" in out
+    with (sb / "analysis.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert all(r["mean_oracle"] == "nan" or float(r["mean_oracle"]) >= 0 for r in rows)
+    assert float(rows[0]["mean_oracle"]) >= 0  # No-Event: always seen in 100 steps
+
+    plain = tmp_path / "pendulum"
+    assert main(["train", "Pendulum-v1", "--method", "extrinsic", "--steps", "60", "--eval-every", "60", "--eval-episodes", "1",
+                 "--sac-warmup-steps", "50", "--net-hidden", "16", "--out", str(plain), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["analyze", str(plain)]) == 2
     assert "has no state labels" in capsys.readouterr().err

@@ -290,3 +290,57 @@ def test_a_snapshot_with_a_stack_restores_into_a_fresh_env():
         a = act(0.4, 0.1, 1.0)
         np.testing.assert_allclose(fresh.step(a)[0]["objects"], env.step(a)[0]["objects"], atol=1e-6)
     assert fresh._support[0] == 1 and not fresh._boxes[0].active
+
+
+def test_labels_follow_a_stacking_of_a_on_b_step_by_step():
+    env, obs, info = make([[-1.0, 0.0], [1.0, 0.0], [0.0, 2.0]], agent=[-1.0, 0.0], goal=(0, 1))
+    assert {k for k, v in info["labels"].items() if v} == {"No-Event"}
+    env.step(act(grab=1.0))
+    obs, _, _, _, info = env.step(act(grab=1.0))
+    assert {k for k, v in info["labels"].items() if v} == {"Grab-A"}
+    _, info = carry(env, 0, 1)  # the placing step
+    assert {k for k, v in info["labels"].items() if v} == {"Place-AB", "Stack-AB"}
+    _, _, _, _, info = env.step(act())
+    assert {k for k, v in info["labels"].items() if v} == {"Stack-AB"}  # resting: no longer the onset
+    fly_to(env, env._xy[1])
+    _, _, _, _, info = env.step(act(grab=1.0))
+    assert {k for k, v in info["labels"].items() if v} == {"Grab-A", "Stack-AB"}  # still resting on B
+    env.step(act())
+    _, info = carry(env, 2, 1)  # C lands on the stack: on A, not directly on B
+    assert {k for k, v in info["labels"].items() if v} == {"Stack-AB"}
+    env2, _, _ = make([[-1.0, 0.0], [1.0, 0.0], [0.0, 2.0]], agent=[1.0, 0.0], goal=(0, 1))
+    _, info = carry(env2, 1, 2)  # B on C
+    assert {k for k, v in info["labels"].items() if v} == {"No-Event"}
+    _, info = carry(env2, 0, 2)  # A onto the stack C-B: directly on B
+    assert info["labels"]["Place-AB"] and info["labels"]["Stack-AB"]
+
+
+def test_labels_agree_with_support_and_held_under_long_random_play():
+    env = gym.make("coil/StackingBox-v0", num_objects=4)
+    assert set(env.unwrapped.LABELS) == set(sb.LABELS) and sb.LABELS[0] == "No-Event"
+    rng = np.random.default_rng(7)
+    obs, info = env.reset(seed=7)
+    counts = dict.fromkeys(sb.LABELS, 0)
+    for t in range(4000):
+        before = info["is_success"]
+        if t % 50 == 0:  # the pilot stacks pairs other than the goal's too
+            pilot_goal = rng.permutation(4)[:2]
+        a = stacking_pilot({**obs, "goal": pilot_goal}) if rng.random() < 0.7 else rng.uniform(-1, 1, 3)
+        obs, _, _, trunc, info = env.step(a)
+        ga, gb = (int(g) for g in obs["goal"])
+        support, held, labels = info["support"], info["held"], info["labels"]
+        expected = {
+            "Grab-A": held == ga,
+            "Grab-B": held == gb,
+            "Place-AB": info["is_success"] and not before,
+            "Stack-AB": support[ga] == gb,
+            "Stack-AX": support[ga] not in (-1, gb),
+            "Stack-XB": any(support[j] == gb for j in range(4) if j != ga),
+        }
+        expected["No-Event"] = not any(expected.values())
+        assert labels == expected
+        for k, v in labels.items():
+            counts[k] += v
+        if trunc:
+            obs, info = env.reset()
+    assert min(counts.values()) > 0, counts  # every label was seen

@@ -2,7 +2,10 @@
 Table 1. Magnetic Blocks labels every state relative to the goal (No-Event, Grab-A, Grab-B,
 Connect-AB, Connect-AB-Only, Connect-AX, Connect-BX; see ``MagneticBlocksEnv``); a reward that
 means "A and B interact" should be highest on Connect-AB(-Only) and low on No-Event and on
-connections to the wrong block.
+connections to the wrong block. Stacking Box has labels of the same kind (Grab-A, Grab-B, Place-AB
+for the step A is put on B, Stack-AB while it rests there, Stack-AX, Stack-XB; see
+``StackingBoxEnv``). Beside the learned reward, the simulator's exact counterfactual reward per
+label (``oracle_samples``) shows what the learned one should have paid.
 """
 
 from __future__ import annotations
@@ -31,17 +34,22 @@ def reward_by_label(rewards: np.ndarray, labels: np.ndarray, names: tuple[str, .
 
 def format_table(rows: list[dict]) -> str:
     """The rows of :func:`reward_by_label` as a Markdown table."""
-    lines = ["| label | transitions | mean reward | ratio to highest |", "|---|---:|---:|---:|"]
+    oracle = "mean_oracle" in rows[0]
+    lines = ["| label | transitions | mean reward | ratio to highest |" + (" exact counterfactual reward |" if oracle else ""),
+             "|---|---:|---:|---:|" + ("---:|" if oracle else "")]
     for r in rows:
-        lines.append(f"| {r['label']} | {r['count']} | {r['mean_reward']:.4g} | {r['ratio_to_max']:.3f} |")
+        exact = f" {r['mean_oracle']:.4g} |" if oracle else ""
+        lines.append(f"| {r['label']} | {r['count']} | {r['mean_reward']:.4g} | {r['ratio_to_max']:.3f} |{exact}")
     return "\n".join(lines)
 
 
-def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000) -> list[dict]:
+def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000, oracle_samples: int = 0) -> list[dict]:
     """Table 1 for a trained run: its policy (stochastic, as in training) plays ``episodes``
     episodes with random goals on the run's env, and the run's own learned reward (before
     normalisation, which would divide every label by the same number) is averaged per label of
-    the state each transition leads to. Counterfactual states of B come from those episodes."""
+    the state each transition leads to. Counterfactual states of B come from those episodes. With
+    ``oracle_samples`` K > 0 each row also gets ``mean_oracle``: the simulator's exact
+    counterfactual reward over K states of B, per label (unnormalised, like the learned one)."""
     from coil.rewards import pilot_play
     from coil.trainer import CHECKPOINT, Run, load_checkpoint, read_config
 
@@ -51,15 +59,20 @@ def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000) -> list[d
     env = run.eval_env
     names = getattr(env.unwrapped, "LABELS", None)
     if not names:
-        raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/MagneticBlocks-v0)")
+        raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/StackingBox-v0, coil/MagneticBlocks-v0)")
     steps = episodes * env.spec.max_episode_steps
-    data = pilot_play(env, steps, seed=seed, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=run.agent.act)
+    data = pilot_play(env, steps, seed=seed, pilot_fraction=1.0, noise=0.0, oracle_samples=oracle_samples, policy=run.agent.act)
     if hasattr(run.reward, "buffer"):
         run.reward.buffer = data  # the run's replay buffer is not in its checkpoint
     batch = data.sample(len(data), np.random.default_rng(seed))
     with torch.no_grad():
         rewards = run.reward.raw(batch).cpu().numpy()
-    return reward_by_label(rewards, batch.extras["labels"].numpy(), tuple(names))
+    labels = batch.extras["labels"].numpy()
+    rows = reward_by_label(rewards, labels, tuple(names))
+    if oracle_samples:
+        exact = reward_by_label(batch.extras["oracle"].numpy(), labels, tuple(names))
+        rows = [{**row, "mean_oracle": e["mean_reward"]} for row, e in zip(rows, exact)]
+    return rows
 
 
 def write_csv(rows: list[dict], path: Path) -> Path:

@@ -170,7 +170,7 @@ def plot_command(args: argparse.Namespace) -> dict:
 def analyze_command(args: argparse.Namespace) -> str:
     from coil.analysis import analyze_run, format_table, write_csv
 
-    rows = analyze_run(Path(args.run_dir), args.episodes)
+    rows = analyze_run(Path(args.run_dir), args.episodes, oracle_samples=args.oracle)
     path = write_csv(rows, Path(args.run_dir) / "analysis.csv")
     return f"{format_table(rows)}\n\nwritten to {path}"
 
@@ -248,8 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=plot_command)
 
     p = sub.add_parser("analyze", help="mean learned reward per state label of a run (the paper's Table 1)")
-    p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train (Magnetic Blocks)")
+    p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train (Stacking Box or Magnetic Blocks)")
     p.add_argument("--episodes", type=int, default=20, help="episodes the run's policy plays")
+    p.add_argument("--oracle", type=int, default=0, metavar="K", help="also the exact counterfactual reward per label, over K states of B (0: not)")
     p.set_defaults(handler=analyze_command)
 
     p = sub.add_parser("demo", help="run an environment's scripted pilot and report its success rate")

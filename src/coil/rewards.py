@@ -189,7 +189,7 @@ def pilot_play(
     exact counterfactual reward over ``oracle_samples`` states of B (omitted when 0; it steps a
     scratch copy of the env that many extra times), ``"onset"``, True on the step where A and B
     start to interact (A put on B, A connected to B), ``"held_a"``, True while A is held after
-    the step, and for envs with state labels (Magnetic Blocks) ``"labels"``, the labels of the
+    the step, and for envs with state labels (both of coil's) ``"labels"``, the labels of the
     state after the step in the order of ``env.unwrapped.LABELS``. The data the tutorials and the
     reward tests judge learned rewards on."""
     extras = {"onset": ((), np.bool_), "held_a": ((), np.bool_)}

@@ -33,6 +33,7 @@ OBJECT_COLUMNS = ("x", "y", "z", "vx", "vy", "held")
 AGENT_COLUMNS = ("x", "y", "holding")
 ACTION_COLUMNS = ("vx", "vy", "grab")
 LAYOUT_COLUMNS = ("x", "y")
+LABELS = ("No-Event", "Grab-A", "Grab-B", "Place-AB", "Stack-AB", "Stack-AX", "Stack-XB")
 
 
 class StackingBoxEnv(ObjectEnv):
@@ -100,7 +101,19 @@ class StackingBoxEnv(ObjectEnv):
 
     ## Info
     ``"is_success"`` (A rests directly on B), ``"support"`` (int64 ``(N,)``: the box each box rests
-    on, -1 for the floor), ``"held"`` (index of the held box, or -1).
+    on, -1 for the floor), ``"held"`` (index of the held box, or -1), and ``"labels"``: state labels
+    relative to the goal (A, B) in the style of the paper's Magnetic Blocks analysis (Table 1), as
+    booleans (several can hold at once), for ``coil analyze``:
+
+    | label | holds when |
+    |---|---|
+    | ``Grab-A`` | the cursor holds A |
+    | ``Grab-B`` | the cursor holds B |
+    | ``Place-AB`` | A came to rest directly on B at this step (the interaction's onset) |
+    | ``Stack-AB`` | A rests directly on B (``is_success``) |
+    | ``Stack-AX`` | A rests directly on a box other than B |
+    | ``Stack-XB`` | a box other than A rests directly on B |
+    | ``No-Event`` | none of the six above |
 
     ## Arguments
     ``num_objects`` (2 to 8, default 4), ``object_size`` (scale of the box side, default 1.0, in
@@ -113,6 +126,7 @@ class StackingBoxEnv(ObjectEnv):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
+    LABELS = LABELS  # the names of info["labels"]
     arena_half = ARENA_HALF
     layout_columns = LAYOUT_COLUMNS
     object_columns = OBJECT_COLUMNS
@@ -303,6 +317,7 @@ class StackingBoxEnv(ObjectEnv):
             raise RuntimeError("call reset() before step()")
         vx, vy, grab = validation.check_action(action, ACTION_COLUMNS)
         vx, vy = MAX_SPEED * vx, MAX_SPEED * vy
+        a_support = int(self._support[self._goal_a])
 
         if self._held >= 0 and grab <= 0.0:
             self._release(vx, vy)
@@ -335,7 +350,7 @@ class StackingBoxEnv(ObjectEnv):
 
         obs = self._observation()
         success = self._is_success()
-        return obs, float(success), False, False, self._info(success)
+        return obs, float(success), False, False, self._info(success, placed=success and a_support != self._goal_b)
 
     # ----- observation, reward, info ---------------------------------------------------------
 
@@ -353,8 +368,21 @@ class StackingBoxEnv(ObjectEnv):
         agent = np.array([self._agent_xy[0], self._agent_xy[1], float(self._held >= 0)], dtype=np.float32)
         return {"objects": self._objects.astype(np.float32), "agent": agent, "goal": self._goal.copy()}
 
-    def _info(self, success: bool) -> dict[str, Any]:
-        return {"is_success": success, "support": self._support.copy(), "held": self._held}
+    def _labels(self, success: bool, placed: bool) -> dict[str, bool]:
+        a, b, support = self._goal_a, self._goal_b, self._support
+        out = {
+            "Grab-A": self._held == a,
+            "Grab-B": self._held == b,
+            "Place-AB": placed,
+            "Stack-AB": success,
+            "Stack-AX": bool(support[a] >= 0 and support[a] != b),
+            "Stack-XB": any(support[j] == b for j in range(self.num_objects) if j != a),
+        }
+        return {"No-Event": not any(out.values()), **out}
+
+    def _info(self, success: bool, placed: bool = False) -> dict[str, Any]:
+        labels = self._labels(success, placed)
+        return {"is_success": success, "support": self._support.copy(), "held": self._held, "labels": labels}
 
     # ----- reset -----------------------------------------------------------------------------
 
