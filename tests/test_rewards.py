@@ -180,6 +180,37 @@ def test_a_held_b_is_never_moved_though_the_freed_cursor_would_grab_a():
     assert oracle_reward(scratch, state, hold, next_obs, 0, 1, elsewhere, move_held=True) > 0.1  # the paper's plain sampling
 
 
+def test_a_b_grabbed_off_a_at_this_step_is_not_moved_either():
+    """Box 1 (B) on box 0 (A), nothing held, and the cursor grabs: it takes B, the topmost. Had B
+    been elsewhere it would have taken A. A policy found this (grab B, drop it back, again): the
+    grab onset keeps B where it is, in the oracle and in the learned rewards' interventions."""
+    from coil.buffer import ReplayBuffer, object_columns
+    from coil.config import BufferConfig
+
+    env = gym.make("coil/StackingBox-v0", num_objects=3).unwrapped
+    layout = {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [-2.0, -2.0]]), "agent": np.array([1.2, 0.0])}
+    obs, _ = env.reset(seed=0, options={"goal": (0, 1), "layout": layout})
+    for _ in range(10):  # carry 1 onto 0 with the pilot (its goal: 1 on 0)
+        obs, *_ = env.step(stacking_pilot({**obs, "goal": np.array([1, 0])}))
+    for _ in range(5):  # the cursor over the stack's centre, grab off
+        to_centre = np.clip((obs["objects"][1, :2] - obs["agent"][:2]) * 5, -1, 1)
+        obs, *_ = env.step(np.array([*to_centre, -1.0], dtype=np.float32))
+    assert env._support[1] == 0 and env._held == -1
+    state, grab = env.get_state(), np.array([0.0, 0.0, 1.0], dtype=np.float32)
+    next_obs = env.step(grab)[0]
+    assert env._held == 1
+    elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
+    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    assert oracle_reward(scratch, state, grab, next_obs, 0, 1, elsewhere, move_held=True) > 0.1  # the cursor takes A
+    assert oracle_reward(scratch, state, grab, next_obs, 0, 1, elsewhere) == 0.0
+    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=10), object_columns=object_columns(env))
+    buf.add(obs, grab, 0.0, next_obs, False)
+    o_b, o_b_next = torch.as_tensor(obs["objects"][1:2]), torch.as_tensor(next_obs["objects"][1:2])
+    cf = buf.counterfactual(o_b, 8, np.random.default_rng(0), o_b_next=o_b_next)
+    torch.testing.assert_close(cf, o_b.expand(8, -1).unsqueeze(0))  # kept
+    assert not torch.equal(buf.counterfactual(o_b, 8, np.random.default_rng(0)), cf)  # without the next state: moved
+
+
 def test_oracle_on_magnetic_blocks_sees_the_weight_of_a_connected_block():
     from coil.envs import magnetic_blocks as mb
 

@@ -180,7 +180,9 @@ class ReplayBuffer:
         which = rng.integers(0, self.objects.shape[1], size=n)
         return self._tensor(self.objects[rows, which].reshape(*shape, -1))
 
-    def counterfactual(self, o_b: torch.Tensor, k: int, rng: np.random.Generator, o_a: torch.Tensor | None = None) -> torch.Tensor:
+    def counterfactual(
+        self, o_b: torch.Tensor, k: int, rng: np.random.Generator, o_a: torch.Tensor | None = None, o_b_next: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
         ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
@@ -189,7 +191,11 @@ class ReplayBuffer:
         a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,
         so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
         held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
-        over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run).
+        over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run). A B
+        the agent grabs at this step (held in ``o_b_next``, B's states after it) stays too: moved,
+        it would leave the grab to whatever lies under it, A included (measured: grabbing B off the
+        top of A paid 7.4 per step in the exact reward, three times the stacking step, and a policy
+        learned to grab and drop B there in a loop).
         """
         if self.config.intervention == "buffer" and self.config.min_distance > 0 and o_a is not None:
             o_cf = self._sample_away_from(o_a, k, rng)  # (B, K, D)
@@ -204,6 +210,8 @@ class ReplayBuffer:
         if self.config.move_held:
             return o_cf
         held = o_b[:, self.held_column] > 0.5  # (B,)
+        if o_b_next is not None:
+            held |= o_b_next[:, self.held_column] > 0.5
         return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
 
     def _sample_away_from(self, o_a: torch.Tensor, k: int, rng: np.random.Generator, tries: int = 8) -> torch.Tensor:

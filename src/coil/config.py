@@ -124,8 +124,8 @@ class BufferConfig:
     )
     move_held: bool = param(
         False,
-        "also move a B the agent holds (the paper's plain sampling); by default a held B keeps its state, since "
-        "moving it frees the agent's grip, which rewards holding B over A",
+        "also move a B the agent holds or grabs at this step (the paper's plain sampling); by default such a B keeps "
+        "its state, since moving it frees the agent's grip (or leaves it to A), which rewards holding B over A",
         choices=(True, False),
     )
     settle: bool = param(

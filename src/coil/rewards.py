@@ -68,11 +68,13 @@ def settle(objects_cf: torch.Tensor, objects: torch.Tensor, index: torch.Tensor,
     return out
 
 
-def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, goal: torch.Tensor, k: int, rng) -> torch.Tensor:
+def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, goal: torch.Tensor, k: int, rng, next_objects: torch.Tensor | None = None) -> torch.Tensor:
     """The K counterfactual states of each row, B (``goal[:, 1]``) replaced by the buffer's
-    intervention (and, with ``BufferConfig.settle``, the stack on B dropped): (B, N, D) -> (B, K, N, D)."""
+    intervention (and, with ``BufferConfig.settle``, the stack on B dropped): (B, N, D) -> (B, K, N, D).
+    ``next_objects`` (the states after the step) tell where the agent grabs B at this step."""
     index = goal[:, 1]
-    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng, o_a=gather_object(objects, goal[:, 0]))  # (B, K, D)
+    o_b_next = None if next_objects is None else gather_object(next_objects, index)
+    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng, o_a=gather_object(objects, goal[:, 0]), o_b_next=o_b_next)  # (B, K, D)
     out = intervene(objects, index, o_cf)
     if buffer.config.settle and buffer.z_column is not None:
         out = settle(out, objects, index, buffer.z_column, buffer.held_column)
@@ -163,9 +165,12 @@ def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.
 def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False) -> float:
     """The simulator's counterfactual reward (the ground truth the learned rewards estimate):
     from snapshot ``state``, put B at each of the K object rows ``o_b_cf`` (K, D), step a scratch
-    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2. A held B
-    is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held`` moves it): its reward is 0."""
-    if state.get("held") == b and not move_held:
+    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2. A B held
+    before or after the step is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held``
+    moves it): its reward is 0."""
+    columns = object_columns(scratch_env)
+    held_next = "held" in columns and next_obs["objects"][b][columns.index("held")] > 0.5
+    if (state.get("held") == b or held_next) and not move_held:
         return 0.0
     env = scratch_env.unwrapped
     o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)
@@ -303,7 +308,7 @@ class ForwardReward(RewardModule):
         if not self.counterfactual:
             return prediction_error(o_a_next, self.model(batch.obs, batch.action))
         k = self.config.counterfactuals
-        obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng))
+        obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng, batch.next_objects))
         pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
         return coil_forward_reward(o_a_next, pred_cf)
 
@@ -347,7 +352,7 @@ class SuccessorReward(RewardModule):
         if not self.counterfactual:
             return prediction_error(self.psi(batch.next_obs, action), psi)
         k = self.config.counterfactuals
-        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng))
+        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng, batch.next_objects))
         psi_cf = self.psi(obs_cf, action.repeat_interleave(k, 0)).view(len(psi), k, -1)  # (B, K, d)
         return coil_sf_reward(psi, psi_cf)
 
