@@ -134,6 +134,25 @@ def test_relabelled_goals_are_uniform_over_ordered_pairs_and_leave_the_rest_of_t
     assert counts.min() > 900 and counts.max() < 1100  # 1000 each, within 3 standard deviations
 
 
+def test_relabelling_to_the_held_object_makes_it_a():
+    columns = ("x", "y", "z", "held")
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_held=True), object_columns=columns)
+    for t in range(40):
+        obs = fake_obs(t)
+        obs["objects"][:, 3] = 0.0
+        if t % 2:  # odd steps hold object t % 3
+            obs["objects"][t % 3, 3] = 1.0
+        buf.add(obs, np.zeros(2, np.float32), float(t), fake_obs(t + 1), False)
+    batch = buf.sample(3000, np.random.default_rng(0), relabel=1.0)
+    t = batch.reward.numpy().astype(int)
+    goal = batch.goal.numpy()
+    odd = t % 2 == 1
+    np.testing.assert_array_equal(goal[odd, 0], t[odd] % 3)  # A is the held object
+    assert (goal[:, 0] != goal[:, 1]).all()
+    assert len(np.unique(goal[~odd], axis=0)) == 6  # nothing held: any pair
+    assert set(((goal[odd, 1] - goal[odd, 0]) % 3).tolist()) == {1, 2}  # B: either other object
+
+
 def test_sampling_an_empty_buffer_is_an_error():
     buf = ReplayBuffer(2, 3, 1, 1, BufferConfig(capacity=4))
     with pytest.raises(ValueError, match="empty"):

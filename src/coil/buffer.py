@@ -56,14 +56,19 @@ def factored(obs) -> dict[str, np.ndarray]:
     }
 
 
-def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator) -> np.ndarray:
+def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator, held: np.ndarray | None = None) -> np.ndarray:
     """Goals (B, 2) with each row, with probability ``fraction``, replaced by a uniformly random
     ordered pair of distinct objects. A reward computed from the transition and its goal (every
     learned one) then teaches each goal from every transition, as hindsight relabelling does
-    (Andrychowicz et al. 2017): an accidental stacking of two other boxes becomes an example."""
+    (Andrychowicz et al. 2017): an accidental stacking of two other boxes becomes an example.
+    With ``held`` (B,) (the index of the object held in each row, -1 for none), a relabelled row
+    that holds an object gets it as A, and a random other object as B: the object the agent acts
+    on is the likely first half of an interaction, so carrying X onto Y teaches the goal (X, Y)."""
     goal = goal.copy()
     rows = rng.random(len(goal)) < fraction
     a = rng.integers(0, num_objects, size=len(goal))
+    if held is not None:
+        a = np.where(held >= 0, held, a)
     b = (a + rng.integers(1, num_objects, size=len(goal))) % num_objects  # never a
     goal[rows] = np.stack([a, b], axis=1)[rows]
     return goal
@@ -154,7 +159,11 @@ class ReplayBuffer:
         idx = rng.integers(0, self.size, size=batch_size)
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
-            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng)
+            held = None
+            if self.config.relabel_held and self.held_column is not None:
+                flags = self.objects[idx, :, self.held_column] > 0.5  # (B, N)
+                held = np.where(flags.any(1), flags.argmax(1), -1)
+            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held)
         t = self._tensor
         return Batch(
             objects=t(self.objects[idx]),

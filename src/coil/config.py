@@ -142,6 +142,12 @@ class BufferConfig:
         0.0,
         1.0,
     )
+    relabel_held: bool = param(
+        False,
+        "a relabelled transition in which an object is held gets that object as A (and a random other as B), so "
+        "carrying X onto Y by accident teaches the goal (X, Y) (envs with a 'held' column)",
+        choices=(True, False),
+    )
 
     def __post_init__(self):
         validate(self)
