@@ -95,6 +95,16 @@ def test_counterfactual_b_can_be_kept_away_from_a():
     assert ((anywhere[..., :2] - o_a[:, None, :2]).norm(dim=-1) < 2.0).any()
 
 
+def test_drawing_from_b_takes_the_row_of_each_transitions_b():
+    buf = filled(capacity=20, steps=20, draw_from="b")  # step t: goal (t % 3, (t + 1) % 3), values 1000 t + 4 i + column
+    states = buf.sample_object_states((500,), np.random.default_rng(0)).numpy()
+    t, i = states[:, 0] // 1000, (states[:, 0] % 1000) // 4
+    np.testing.assert_array_equal(i, (t + 1) % 3)
+    assert len(np.unique(t)) == 20
+    anyone = filled(capacity=20, steps=20).sample_object_states((500,), np.random.default_rng(0)).numpy()
+    assert len(np.unique((anyone[:, 0] % 1000) // 4)) == 3
+
+
 def test_gaussian_intervention_perturbs_o_b():
     buf = filled(capacity=8, steps=8, intervention="gaussian", noise_std=0.5)
     o_b = torch.arange(40, dtype=torch.float32).reshape(10, 4)

@@ -181,12 +181,16 @@ class ReplayBuffer:
         return torch.from_numpy(array).to(self.device, non_blocking=True)
 
     def sample_object_states(self, shape: tuple[int, ...], rng: np.random.Generator) -> torch.Tensor:
-        """Object states drawn from random object rows of random stored transitions: (*shape, D)."""
+        """Object states drawn from random object rows of random stored transitions (their goal's
+        B with ``draw_from='b'``): (*shape, D)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         n = int(np.prod(shape))
         rows = rng.integers(0, self.size, size=n)
-        which = rng.integers(0, self.objects.shape[1], size=n)
+        if self.config.draw_from == "b":  # the object that was B in that transition
+            which = self.goal[rows, 1].astype(np.int64)
+        else:
+            which = rng.integers(0, self.objects.shape[1], size=n)
         return self._tensor(self.objects[rows, which].reshape(*shape, -1))
 
     def counterfactual(
@@ -194,7 +198,8 @@ class ReplayBuffer:
     ) -> torch.Tensor:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
-        ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'`` adds
+        ``'buffer'`` intervention draws in-distribution states from the buffer (any object's, or
+        with ``draw_from='b'`` the states B objects were in); ``'gaussian'`` adds
         noise of ``noise_std`` to o_B (to its x, y only with ``noise_on='position'``); with ``min_distance`` and A's states ``o_a`` (B, D), buffer
         draws keep that far from A in x, y. Where objects can be held (a "held" column), B elsewhere is
         a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,

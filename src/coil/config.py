@@ -108,6 +108,12 @@ class BufferConfig:
         "or 'gaussian' (o_B plus noise)",
         choices=("buffer", "gaussian"),
     )
+    draw_from: str = param(
+        "any",
+        "whose states the 'buffer' intervention draws: 'any' object row of a random stored transition, or 'b', the row "
+        "of that transition's B (so A's own states, where a policy keeps holding A, are not drawn as B's)",
+        choices=("any", "b"),
+    )
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
     noise_on: str = param(
         "all",
