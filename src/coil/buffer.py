@@ -199,10 +199,11 @@ class ReplayBuffer:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
         ``'buffer'`` intervention draws in-distribution states from the buffer (any object's, or
-        with ``draw_from='b'`` the states B objects were in); ``'gaussian'`` adds
-        noise of ``noise_std`` to o_B (to its x, y only with ``noise_on='position'``); with ``min_distance`` and A's states ``o_a`` (B, D), buffer
-        draws keep that far from A in x, y. Where objects can be held (a "held" column), B elsewhere is
-        a free object (its held flag 0), and a held B keeps its own state: it moves with the agent,
+        with ``draw_from='b'`` the states B objects were in); ``'gaussian'`` adds noise of
+        ``noise_std`` to o_B (to its x, y only with ``noise_on='position'``); with
+        ``min_distance`` and A's states ``o_a`` (B, D), buffer draws keep that far from A in x, y.
+        Where objects can be held (a "held" column), B elsewhere is a free object (its held flag
+        0), and a held B keeps its own state: it moves with the agent,
         so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
         held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
         over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run). A B
