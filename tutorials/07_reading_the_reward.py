@@ -126,13 +126,17 @@ plt.show()
 #
 # | label | exact one-step | COIL-Forward | COIL-SF |
 # |---|---:|---:|---:|
-# | No-Event | 0.010 | 0.21 | 0.36 |
-# | Grab-A | 0.32 | 0.60 | 0.83 |
-# | Grab-B | 0.06 | 0.01 | 0.25 |
+# | No-Event | 0.010 | 0.19 | 0.32 |
+# | Grab-A | 0.32 | 0.59 | 0.80 |
+# | Grab-B | 0 | 0.01 | 0 |
 # | Connect-AB | 1.0 | 1.0 | 1.0 |
-# | Connect-AX | 0.011 | 0.66 | 0.66 |
-# | Connect-BX | 0.010 | 0.36 | 0.83 |
+# | Connect-AX | 0.011 | 0.61 | 0.66 |
+# | Connect-BX | 0.010 | 0.23 | 0.79 |
 #
+# - **Grab-B is 0** by coil's rule, not by learning: a B the agent holds, or grabs at this step,
+#   is never moved in the counterfactual (it moves with the agent; moving it would intervene on the
+#   agent, and in Stacking Box "had the held B been elsewhere" paid for holding B over A). The
+#   paper's plain sampling, `BufferConfig(move_held=True)`, moves it and pays these states.
 # - The **exact one-step** reward is the cleanest: B's position changes A's very next state almost
 #   only when they connect, or while A is pushed with B attached. Its Grab-A value comes from the
 #   Grab-A states in which A is already connected to B (the pilot keeps holding A).
