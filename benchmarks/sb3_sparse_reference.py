@@ -1,54 +1,76 @@
 """Reference: Stable-Baselines3 SAC (MLP 256x2, gamma 0.95) on Stacking Box with the sparse reward,
-over a goal-ordered flat observation with egocentric x, y (the inputs of ``--net-encoder ordered``);
-50 deterministic evaluation episodes every 5,000 steps, appended to CSV. Measured 2026-12-14 on 2
-objects: seed 0 0.66 at 45k, seed 1 0.02 at 50k.
+over a goal-ordered flat observation with egocentric x, y (the inputs of ``--net-encoder ordered``).
+Every 5,000 steps the deterministic policy is evaluated as ``coil train`` evaluates (50 episodes,
+``coil.trainer.evaluate``), appended to OUT.csv. Measured 2026-12-14 on 2 objects: seed 0 0.66
+at 45k, seed 1 0.02 at 50k. Usage::
 
     python benchmarks/sb3_sparse_reference.py NUM_OBJECTS STEPS OUT.csv [SEED]
 """
-import sys, time
-import numpy as np, gymnasium as gym, torch
-import coil.envs  # noqa
+
+from __future__ import annotations
+
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
-N = int(sys.argv[1]); STEPS = int(sys.argv[2]); OUT = sys.argv[3]; SEED = int(sys.argv[4]) if len(sys.argv) > 4 else 0
-torch.set_num_threads(1)
+import coil.envs  # noqa: F401  (registers the environments)
+from coil.trainer import evaluate
 
-class Flat(gym.ObservationWrapper):
+EVAL_EVERY, EVAL_EPISODES = 5_000, 50
+
+
+class GoalOrdered(gym.ObservationWrapper):
+    """Rows of A, B, then the other objects by index, each with its x, y relative to the agent,
+    then the agent: one flat vector."""
+
     def __init__(self, env):
         super().__init__(env)
         n, d = env.observation_space["objects"].shape
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n * (d + 2) + 3,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n * (d + 2) + env.observation_space["agent"].shape[0],), np.float32)
+
     def observation(self, obs):
         a, b = (int(g) for g in obs["goal"])
-        order = [a, b] + [i for i in range(len(obs["objects"])) if i not in (a, b)]
-        o = obs["objects"][order]
-        rel = o[:, :2] - obs["agent"][None, :2]
-        return np.concatenate([np.concatenate([o, rel], 1).ravel(), obs["agent"]]).astype(np.float32)
+        rows = obs["objects"][[a, b] + [i for i in range(len(obs["objects"])) if i not in (a, b)]]
+        egocentric = rows[:, :2] - obs["agent"][None, :2]
+        return np.concatenate([np.concatenate([rows, egocentric], 1).ravel(), obs["agent"]]).astype(np.float32)
 
-def make():
-    return Flat(gym.make("coil/StackingBox-v0", num_objects=N))
 
-env, eval_env = make(), make()
+class Policy:
+    """An SB3 model as the agent ``coil.trainer.evaluate`` expects."""
 
-def evaluate(model, episodes=50):
-    succ = 0
-    for k in range(episodes):
-        o, _ = eval_env.reset(seed=10000 + k); done = hit = False
-        while not done:
-            o, r, te, tr, info = eval_env.step(model.predict(o, deterministic=True)[0])
-            hit |= info["is_success"]; done = te or tr
-        succ += hit
-    return succ / episodes
+    def __init__(self, model):
+        self.model = model
 
-class Eval(BaseCallback):
-    def __init__(self): super().__init__(); self.t0 = time.time()
-    def _on_step(self):
-        if self.num_timesteps % 5000 == 0:
-            s = evaluate(self.model)
-            with open(OUT, "a") as f: f.write(f"{self.num_timesteps},{s},{time.time()-self.t0:.0f}\n")
+    def act(self, obs, deterministic: bool = False) -> np.ndarray:
+        return self.model.predict(obs, deterministic=deterministic)[0]
+
+
+class Evaluate(BaseCallback):
+    def __init__(self, env, out: str):
+        super().__init__()
+        self.eval_env, self.out, self.start = env, out, time.time()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % EVAL_EVERY == 0:
+            success = evaluate(Policy(self.model), self.eval_env, EVAL_EPISODES)["success_rate"]
+            with open(self.out, "a") as f:
+                f.write(f"{self.num_timesteps},{success},{time.time() - self.start:.0f}\n")
         return True
 
-open(OUT, "w").write("step,success,wall\n")
-model = SAC("MlpPolicy", env, gamma=0.95, learning_starts=1000, batch_size=256, seed=SEED, verbose=0, device="cpu")
-model.learn(STEPS, callback=Eval())
+
+def main(num_objects: int, steps: int, out: str, seed: int = 0) -> None:
+    torch.set_num_threads(1)
+    make = lambda: GoalOrdered(gym.make("coil/StackingBox-v0", num_objects=num_objects))  # noqa: E731
+    with open(out, "w") as f:
+        f.write("step,success,wall\n")
+    model = SAC("MlpPolicy", make(), gamma=0.95, learning_starts=1000, batch_size=256, seed=seed, verbose=0, device="cpu")
+    model.learn(steps, callback=Evaluate(make(), out))
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4]) if len(sys.argv) > 4 else 0)
