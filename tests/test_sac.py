@@ -12,7 +12,7 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
-from coil.sac import SAC, compute_loss_pi, compute_loss_q, polyak_update
+from coil.sac import SAC, colored_noise, compute_loss_pi, compute_loss_q, polyak_update
 
 SMALL = NetConfig(hidden=32, heads=2, mlp_layers=2)
 
@@ -94,6 +94,31 @@ def test_actions_respect_the_env_bounds():
     assert actions.shape == (200, 1) and np.all(np.abs(actions) <= 2.0) and actions.std() > 0.3
     assert np.abs(actions).max() > 1.0  # rescaled from [-1, 1] to [-2, 2]
     np.testing.assert_array_equal(agent.act(obs, deterministic=True), agent.act(obs, deterministic=True))
+
+
+@pytest.mark.parametrize("beta", [0.0, 1.0, 2.0])
+def test_colored_noise_has_the_asked_spectrum_and_unit_variance(beta):
+    x = colored_noise(beta, 2, 256, np.random.default_rng(0))
+    assert x.shape == (256, 2)
+    np.testing.assert_allclose(x.mean(axis=0), 0.0, atol=1e-9)
+    np.testing.assert_allclose(x.std(axis=0), 1.0, rtol=1e-9)
+    # the oracle: the slope of the averaged periodogram in log-log axes is -beta
+    rng = np.random.default_rng(1)
+    power = np.mean([np.abs(np.fft.rfft(colored_noise(beta, 1, 256, rng)[:, 0])) ** 2 for _ in range(400)], axis=0)
+    freqs = np.fft.rfftfreq(256)
+    slope = np.polyfit(np.log(freqs[1:]), np.log(power[1:]), 1)[0]
+    assert slope == pytest.approx(-beta, abs=0.1)
+    np.testing.assert_array_equal(x, colored_noise(beta, 2, 256, np.random.default_rng(0)))
+
+
+def test_given_noise_replaces_the_policys_own_draw():
+    env = gym.make("Pendulum-v1")
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), SMALL, seed=0)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(agent.act(obs, noise=np.zeros(1)), agent.act(obs, deterministic=True), rtol=1e-6)
+    mu, log_std = agent.actor.distribution(agent.actor_encoder(agent.obs_to_tensors(obs)))
+    u = mu + log_std.exp() * 3.0
+    np.testing.assert_allclose(agent.act(obs, noise=np.array([3.0])), 2.0 * torch.tanh(u)[0].detach().numpy(), rtol=1e-5)
 
 
 def test_state_dict_round_trip_continues_identically():

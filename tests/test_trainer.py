@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -42,6 +43,19 @@ def test_a_run_writes_its_config_metrics_and_checkpoint(tmp_path):
 @pytest.mark.parametrize("method", ["coil-sf", "sparse-gt", "rnd", "oracle"])
 def test_every_kind_of_reward_trains(tmp_path, method):
     assert train(tiny(tmp_path / method, method=method, steps=120))["step"] == 120
+
+
+def test_a_run_explores_with_coloured_noise_when_asked(tmp_path):
+    def lag1(run_dir):  # autocorrelation of the collected actions after the warm-up, within episodes
+        actions = torch.load(run_dir / BUFFER, weights_only=True)["arrays"]["action"].numpy()[100:200]  # one whole episode
+        return np.mean([np.corrcoef(actions[:-1, k], actions[1:, k])[0, 1] for k in range(actions.shape[1])])
+
+    runs = {}
+    for color in (0.0, 2.0):
+        config = tiny(tmp_path / str(color), steps=240, save_buffer=True)
+        train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, noise_color=color)))
+        runs[color] = lag1(tmp_path / str(color))
+    assert abs(runs[0.0]) < 0.35 and runs[2.0] > 0.6
 
 
 def test_resume_continues_where_the_run_stopped(tmp_path):

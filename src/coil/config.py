@@ -91,6 +91,14 @@ class SACConfig:
     batch_size: int = param(256, "transitions per gradient step", 1, 65536, integer=True)
     updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
     warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
+    noise_color: float = param(
+        0.0,
+        "exponent beta of the exploration noise's power spectrum 1/f^beta while collecting: 0 is SAC's white noise, "
+        "1 pink noise (Eberhard et al. 2023), 2 red; coloured noise is drawn per episode and keeps the policy's "
+        "per-step variance, so moves and grabs persist over several steps",
+        0.0,
+        3.0,
+    )
     device: str = param("cpu", "torch device for the networks", choices=("cpu", "cuda"))
 
     def __post_init__(self):

@@ -173,12 +173,14 @@ class Actor(nn.Module):
         mu, log_std = self.head(features).chunk(2, dim=-1)  # (B, A) each
         return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
-    def forward(self, features: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None):
-        """An action in [-1, 1] and its log-probability (None when deterministic)."""
+    def forward(self, features: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None, eps: torch.Tensor | None = None):
+        """An action in [-1, 1] and its log-probability (None when deterministic). ``eps`` (B, A)
+        replaces the standard normal draw (coloured exploration noise)."""
         mu, log_std = self.distribution(features)
         if deterministic:
             return torch.tanh(mu), None
-        eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
+        if eps is None:
+            eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
         u = mu + log_std.exp() * eps  # reparameterised sample
         return torch.tanh(u), squashed_gaussian_log_prob(u, mu, log_std)
 

@@ -37,6 +37,21 @@ def observation_dims(observation_space) -> tuple[str, tuple[int, int, int]]:
     raise ValueError(f"coil's SAC takes coil Dict observations or a Box, got {observation_space}")
 
 
+def colored_noise(beta: float, dims: int, steps: int, rng: np.random.Generator) -> np.ndarray:
+    """(steps, dims) Gaussian noise with power spectrum 1/f^beta along time, each dimension scaled
+    to zero mean and unit variance over the sequence: beta 0 is white noise, 1 pink, 2 red
+    (Timmer and Koenig 1995: random Fourier amplitudes shaped by f^(-beta/2))."""
+    if steps < 2:
+        return rng.standard_normal((steps, dims))
+    freqs = np.fft.rfftfreq(steps)  # (F,), 0 to 0.5 cycles per step
+    freqs[0] = freqs[1]  # the mean's amplitude as the lowest frequency's, removed below anyway
+    scale = freqs ** (-beta / 2.0)
+    spectrum = scale * (rng.standard_normal((dims, freqs.size)) + 1j * rng.standard_normal((dims, freqs.size)))
+    x = np.fft.irfft(spectrum, n=steps, axis=-1)  # (dims, steps)
+    x = (x - x.mean(axis=-1, keepdims=True)) / x.std(axis=-1, keepdims=True)
+    return x.T
+
+
 def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: float) -> None:
     """target <- (1 - tau) * target + tau * params, for all tensors at once."""
     with torch.no_grad():
@@ -130,10 +145,12 @@ class SAC:
         )
 
     @torch.no_grad()
-    def act(self, obs, deterministic: bool = False) -> np.ndarray:
-        """An action for one env observation, in the env's action units."""
+    def act(self, obs, deterministic: bool = False, noise: np.ndarray | None = None) -> np.ndarray:
+        """An action for one env observation, in the env's action units. ``noise`` (A,) is the
+        standard normal draw to use (one step of :func:`colored_noise`), else a fresh one."""
         features = self.actor_encoder(self.obs_to_tensors(obs))
-        action, _ = self.actor(features, deterministic=deterministic, generator=self.generator)
+        eps = None if noise is None else torch.as_tensor(noise, dtype=torch.float32, device=self.device).reshape(1, -1)
+        action, _ = self.actor(features, deterministic=deterministic, generator=self.generator, eps=eps)
         return (action[0] * self.action_scale + self.action_bias).cpu().numpy()
 
     @torch.no_grad()

@@ -22,7 +22,7 @@ import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer, object_columns
 from coil.config import RunConfig
 from coil.rewards import counterfactual_rows, make_reward, oracle_reward
-from coil.sac import SAC
+from coil.sac import SAC, colored_noise
 
 log = logging.getLogger(__name__)
 
@@ -248,11 +248,16 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
     obs, _ = env.reset(seed=c.train.seed + run.step)
     env.action_space.seed(c.train.seed + run.step)
     start, start_step, info_u, last_eval = time.perf_counter(), run.step, {}, None
+    horizon = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
+    noise, t = None, 0  # coloured exploration noise: one sequence per episode, t its step
     while run.step < c.train.steps:
+        if c.sac.noise_color > 0 and (noise is None or t >= len(noise)):
+            noise, t = colored_noise(c.sac.noise_color, agent.action_dim, horizon, run.rng), 0
         if run.step < c.sac.warmup_steps:
             action = env.action_space.sample()
         else:
-            action = agent.act(obs)
+            action = agent.act(obs, noise=None if noise is None else noise[t])
+        t += 1
         state = env.unwrapped.get_state() if run.oracle else None
         next_obs, r, terminated, truncated, _ = env.step(action)
         extras = None
@@ -261,7 +266,10 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
             a_idx, b_idx = (int(g) for g in obs["goal"])
             extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows, c.buffer.move_held)}
         buffer.add(obs, action, r, next_obs, terminated, extras)
-        obs = env.reset()[0] if terminated or truncated else next_obs  # a new goal every episode
+        if terminated or truncated:
+            obs, noise = env.reset()[0], None  # a new goal (and noise sequence) every episode
+        else:
+            obs = next_obs
         run.step += 1
 
         # learning starts after the warm-up, and (after a resume without the saved buffer) once the
