@@ -125,23 +125,23 @@ def eval_command(args: argparse.Namespace) -> dict:
     }
 
 
-def plot_runs(run_dirs: list[Path], png: Path) -> Path:
-    """Success rate against steps: per label (method and env), the mean over its runs (seeds)
-    and a band from the lowest to the highest."""
-    import matplotlib
+def run_label(train) -> str:
+    """How a run is named in plots: method, env, objects (and size, fine-tuning when not default)."""
+    scale = f", scale {train.object_scale:g}" if train.object_scale != 1.0 else ""
+    tuned = ", fine-tuned" if train.init_from is not None else ""
+    return f"{train.method} ({train.env_id.split('/')[-1]}, {train.num_objects} objects{scale}{tuned})"
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def draw_curves(ax, run_dirs: list[Path]) -> None:
+    """Success rate against steps on ``ax``: per label (see :func:`run_label`), the mean over its
+    runs (seeds) and a band from the lowest to the highest."""
     from coil.trainer import read_config, read_metrics
 
     curves = defaultdict(list)
     for run_dir in run_dirs:
-        c = read_config(run_dir).train
-        label, rows = f"{c.method} ({c.env_id.split('/')[-1]}, {c.num_objects} objects)", read_metrics(run_dir)
+        label, rows = run_label(read_config(run_dir).train), read_metrics(run_dir)
         if rows:
             curves[label].append(([r["step"] for r in rows], [r["success_rate"] for r in rows]))
-    fig, ax = plt.subplots(figsize=(6.5, 4))
     for label, runs in sorted(curves.items()):
         length = min(len(steps) for steps, _ in runs)
         steps = np.array(runs[0][0][:length])
@@ -154,6 +154,17 @@ def plot_runs(run_dirs: list[Path], png: Path) -> Path:
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+
+
+def plot_runs(run_dirs: list[Path], png: Path) -> Path:
+    """Success curves of runs (see :func:`draw_curves`) to a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    draw_curves(ax, run_dirs)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120)
