@@ -93,6 +93,11 @@ def test_counterfactual_b_can_be_kept_away_from_a():
     assert cf.shape == (50, 4, 4) and (distance >= 2.0).all()
     anywhere = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng)  # without A: anywhere
     assert ((anywhere[..., :2] - o_a[:, None, :2]).norm(dim=-1) < 2.0).any()
+    # 'euclidean' keeps diagonal neighbours whose squares overlap; 'chebyshev' keeps none
+    assert ((cf[..., :2] - o_a[:, None, :2]).abs().amax(dim=-1) < 2.0).any()
+    buf.config = BufferConfig(capacity=200, min_distance=2.0, distance_metric="chebyshev")
+    cf = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng, o_a=o_a)
+    assert ((cf[..., :2] - o_a[:, None, :2]).abs().amax(dim=-1) >= 2.0).all()
 
 
 def test_drawing_from_b_takes_the_row_of_each_transitions_b():

@@ -230,10 +230,12 @@ class ReplayBuffer:
         return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
 
     def _sample_away_from(self, o_a: torch.Tensor, k: int, rng: np.random.Generator, tries: int = 8) -> torch.Tensor:
-        """K object states per row drawn from the buffer at least ``min_distance`` from o_a in x, y:
+        """K object states per row drawn from the buffer at least ``min_distance`` from o_a in x, y
+        (by ``distance_metric``):
         the first K of ``tries * K`` draws that are far enough (the farthest ones if too few are)."""
         candidates = self.sample_object_states((o_a.shape[0], tries * k), rng)  # (B, M, D)
-        distance = (candidates[..., :2] - o_a[:, None, :2]).norm(dim=-1)  # (B, M)
+        offset = candidates[..., :2] - o_a[:, None, :2]  # (B, M, 2)
+        distance = offset.abs().amax(dim=-1) if self.config.distance_metric == "chebyshev" else offset.norm(dim=-1)  # (B, M)
         near = distance < self.config.min_distance
         order = torch.argsort(near.float() - distance * 1e-6 * near, dim=1, stable=True)[:, :k]  # far ones first, in draw order
         return candidates.gather(1, order.unsqueeze(-1).expand(-1, -1, candidates.shape[-1]))  # (B, K, D)

@@ -136,6 +136,13 @@ class BufferConfig:
         0.0,
         100.0,
     )
+    distance_metric: str = param(
+        "euclidean",
+        "how min_distance is measured: 'euclidean', or 'chebyshev' (the larger of |dx|, |dy|: with min_distance the "
+        "side of a square object, a counterfactual B never overlaps A, an impossible state whose simulated outcome "
+        "in Stacking Box is A stacked on B, paid to any step that holds A)",
+        choices=("euclidean", "chebyshev"),
+    )
     move_held: bool = param(
         False,
         "also move a B the agent holds or grabs at this step (the paper's plain sampling); by default such a B keeps "
