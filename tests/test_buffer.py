@@ -201,3 +201,32 @@ def test_plain_box_observations_are_stored_as_one_object():
 def test_buffer_config_is_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
         BufferConfig(**kwargs)
+
+
+def test_sequences_follow_an_episode_and_stop_where_it_ends():
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=40))
+    for t in range(30):  # terminated after step 9; truncated after step 19 (the next row starts elsewhere)
+        nxt = fake_obs(t + 1) if t != 19 else fake_obs(500)
+        buf.add(fake_obs(t), np.array([t, -t], np.float32), float(t), nxt, t == 9)
+    batch, valid = buf.sample_sequences(64, 4, np.random.default_rng(0))
+    assert batch.objects.shape == (4 * 64, 3, 4) and valid.shape == (64, 4) and valid.dtype == torch.bool
+    t = batch.reward.view(4, 64)  # step-major: row i * 64 + j is step i of sequence j
+    for j in range(64):
+        start = int(t[0, j])
+        expected = [all(s not in (9, 19) for s in range(start, start + i)) and start + i < 30 for i in range(4)]
+        assert valid[j].tolist() == expected, start
+        for i in range(4):
+            if expected[i]:
+                assert int(t[i, j]) == start + i
+    goals = batch.goal.view(4, 64, 2)
+    assert (goals == goals[:1]).all()  # every step keeps its start's goal
+    np.testing.assert_array_equal(goals[0].numpy(), [[s % 3, (s + 1) % 3] for s in t[0].int().tolist()])
+
+
+def test_sequences_do_not_run_past_the_write_position():
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=10))
+    for t in range(15):  # rows hold steps 10..14 then 5..9; the newest (14) is followed by the oldest (5)
+        buf.add(fake_obs(t), np.zeros(2, np.float32), float(t), fake_obs(t + 1), False)
+    batch, valid = buf.sample_sequences(200, 2, np.random.default_rng(1))
+    starts = batch.reward[:200]
+    assert valid[starts == 14, 1].sum() == 0 and valid[starts == 9, 1].all()  # 9 -> 10 continues across the ring's end

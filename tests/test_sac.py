@@ -12,7 +12,7 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
-from coil.sac import SAC, colored_noise, compute_loss_pi, compute_loss_q, polyak_update
+from coil.sac import SAC, colored_noise, compute_loss_pi, compute_loss_q, n_step_return, polyak_update
 
 SMALL = NetConfig(hidden=32, heads=2, mlp_layers=2)
 
@@ -119,6 +119,60 @@ def test_given_noise_replaces_the_policys_own_draw():
     mu, log_std = agent.actor.distribution(agent.actor_encoder(agent.obs_to_tensors(obs)))
     u = mu + log_std.exp() * 3.0
     np.testing.assert_allclose(agent.act(obs, noise=np.array([3.0])), 2.0 * torch.tanh(u)[0].detach().numpy(), rtol=1e-5)
+
+
+def test_n_step_return_is_the_discounted_sum_over_the_valid_steps():
+    rewards = torch.tensor([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0], [5.0, 7.0, 9.0]])
+    valid = torch.tensor([[True, True, True], [True, False, False], [True, True, False]])
+    ret, discount, last = n_step_return(rewards, valid, 0.9)
+    torch.testing.assert_close(ret, torch.tensor([1 + 0.9 * 2 + 0.81 * 3, 1.0, 5 + 0.9 * 7]))
+    torch.testing.assert_close(discount, torch.tensor([0.9**3, 0.9, 0.81]))
+    assert last.tolist() == [2, 0, 1]
+
+
+def test_one_step_sequences_update_exactly_as_plain_batches():
+    env, buf = collect("coil/StackingBox-v0", 300)
+    a = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=0)
+    b = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=0)
+    for k in range(3):
+        batch = buf.sample(32, np.random.default_rng(k))
+        sequences, valid = buf.sample_sequences(32, 1, np.random.default_rng(k))
+        a.update(batch)
+        b.update(sequences, valid=valid)
+    torch.testing.assert_close(params(a), params(b), rtol=0, atol=0)
+
+
+def test_an_n_step_target_bootstraps_after_the_last_valid_step():
+    env, buf = collect("coil/StackingBox-v0", 300)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16, gamma=0.9), SMALL, seed=0)
+    batch, valid = buf.sample_sequences(16, 3, np.random.default_rng(0))
+    rewards = torch.rand(3 * 16)
+    captured = {}
+
+    def reward_fn(b):
+        return rewards
+
+    original = compute_loss_q
+
+    def spy(*args):
+        captured["args"] = args
+        return original(*args)
+
+    import coil.sac as sac_module
+
+    sac_module.compute_loss_q, saved = spy, sac_module.compute_loss_q
+    try:
+        agent.update(batch, reward_fn, valid)
+    finally:
+        sac_module.compute_loss_q = saved
+    _, _, _, _, first, ret, _, gamma, _, last = captured["args"]
+    r = rewards.view(3, 16).T
+    for j in range(16):  # a plain loop over each sequence as the oracle
+        m = int(valid[j].sum())
+        assert float(ret[j]) == pytest.approx(sum(0.9**i * float(r[j, i]) for i in range(m)), rel=1e-5)
+        assert float(gamma[j]) == pytest.approx(0.9**m, rel=1e-5)
+        torch.testing.assert_close(last.next_objects[j], batch.next_objects[(m - 1) * 16 + j])
+        torch.testing.assert_close(first.objects[j], batch.objects[j])
 
 
 def test_state_dict_round_trip_continues_identically():

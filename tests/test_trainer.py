@@ -45,6 +45,14 @@ def test_every_kind_of_reward_trains(tmp_path, method):
     assert train(tiny(tmp_path / method, method=method, steps=120))["step"] == 120
 
 
+@pytest.mark.parametrize("method", ["coil-forward", "sparse-gt"])
+def test_a_run_learns_from_n_step_returns(tmp_path, method):
+    config = tiny(tmp_path / method, method=method, steps=120)
+    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, n_step=4))
+    assert train(config)["step"] == 120
+    assert load_checkpoint(tmp_path / method / CHECKPOINT)["agent"]["updates"] == 120 - 60
+
+
 def test_a_run_explores_with_coloured_noise_when_asked(tmp_path):
     def lag1(run_dir):  # autocorrelation of the collected actions after the warm-up, within episodes
         actions = torch.load(run_dir / BUFFER, weights_only=True)["arrays"]["action"].numpy()[100:200]  # one whole episode

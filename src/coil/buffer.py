@@ -44,6 +44,10 @@ class Batch(NamedTuple):
     def next_obs(self) -> Obs:
         return Obs(self.next_objects, self.next_agent, self.goal)
 
+    def rows(self, index) -> "Batch":
+        """The transitions at ``index`` (a slice or an index tensor), extras included."""
+        return Batch(*(t[index] for t in self[:-1]), {k: v[index] for k, v in self.extras.items()})
+
 
 def factored(obs) -> dict[str, np.ndarray]:
     """coil's observation dict; a plain vector observation becomes one 'object', no agent, goal (0, 0)."""
@@ -154,9 +158,38 @@ class ReplayBuffer:
     def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0) -> Batch:
         """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
         rows gets a new goal (see :func:`relabel_goals`)."""
+        idx = self._starts(batch_size, rng)
+        return self._batch(idx, self._goals(idx, rng, relabel))
+
+    def sample_sequences(self, batch_size: int, steps: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, torch.Tensor]:
+        """``steps`` consecutive transitions from each of ``batch_size`` uniform starts (for n-step
+        returns): one Batch of ``steps * batch_size`` rows, step-major (rows ``i*B`` to ``(i+1)*B - 1``
+        are step i), every step with its start's goal (relabelled as :meth:`sample` does), and
+        ``valid`` (B, steps), True while a sequence continues its start's episode: it stops after a
+        termination and where the next stored row does not begin at this row's next state (a new
+        episode, the write position, rows not written yet)."""
+        idx = self._starts(batch_size, rng)
+        rows = (idx[None, :] + np.arange(steps)[:, None]) % self.capacity  # (steps, B)
+        valid = np.ones((steps, batch_size), dtype=bool)
+        for i in range(1, steps):
+            prev, cur = rows[i - 1], rows[i]
+            follows = (
+                (cur < self.size)
+                & (cur != self.pos)
+                & (self.done[prev] == 0)
+                & (self.next_objects[prev] == self.objects[cur]).all(axis=(1, 2))
+                & (self.next_agent[prev] == self.agent[cur]).all(axis=1)
+            )
+            valid[i] = valid[i - 1] & follows
+        goal = self._goals(idx, rng, relabel)
+        return self._batch(rows.reshape(-1), np.tile(goal, (steps, 1))), self._tensor(np.ascontiguousarray(valid.T))
+
+    def _starts(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = rng.integers(0, self.size, size=batch_size)
+        return rng.integers(0, self.size, size=batch_size)
+
+    def _goals(self, idx: np.ndarray, rng: np.random.Generator, relabel: float) -> np.ndarray:
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
             held = None
@@ -164,6 +197,9 @@ class ReplayBuffer:
                 flags = self.objects[idx, :, self.held_column] > 0.5  # (B, N)
                 held = np.where(flags.any(1), flags.argmax(1), -1)
             goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held)
+        return goal
+
+    def _batch(self, idx: np.ndarray, goal: np.ndarray) -> Batch:
         t = self._tensor
         return Batch(
             objects=t(self.objects[idx]),

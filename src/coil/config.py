@@ -89,6 +89,14 @@ class SACConfig:
     init_alpha: float = param(0.1, "initial entropy temperature", 1e-6, 100.0)
     target_entropy: float | None = param(None, "entropy target; None means -(action dimensions)", -1000.0, 1000.0)
     batch_size: int = param(256, "transitions per gradient step", 1, 65536, integer=True)
+    n_step: int = param(
+        1,
+        "steps of the critics' return before bootstrapping (n-step returns: a reward reaches the states n steps "
+        "before it in one update; each update computes n times the rewards)",
+        1,
+        64,
+        integer=True,
+    )
     updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
     warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
     noise_color: float = param(

@@ -58,19 +58,33 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
         torch._foreach_lerp_(target_params, params, tau)
 
 
-def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma: float, generator=None):
+def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None):
     """Soft Bellman error of both critics against the clipped double-Q target.
 
-    Returns the loss, the (detached) state features the critic computed, and diagnostics."""
+    ``gamma`` is a float or a (B,) discount per row; the target bootstraps from ``last``'s next
+    states (the last step of an n-step return; by default ``batch`` itself). Returns the loss, the
+    (detached) state features the critic computed, and diagnostics."""
+    last = batch if last is None else last
     with torch.no_grad():
-        next_obs = batch.next_obs
+        next_obs = last.next_obs
         a_next, logp_next = actor(actor_encoder(next_obs), generator=generator)  # (B, A), (B,)
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
-        target = reward + gamma * (1.0 - batch.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
+        target = reward + gamma * (1.0 - last.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
     features = critic.encoder(batch.obs)  # (B, F)
     q1, q2 = critic.heads(features, batch.action)
     loss = 0.5 * ((q1 - target) ** 2).mean() + 0.5 * ((q2 - target) ** 2).mean()
     return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
+
+
+def n_step_return(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """From per-step rewards and validity (B, n) (valid a prefix of each row, its first step always
+    valid): the discounted sum over the valid steps (B,), the discount gamma^m of the bootstrap
+    after them (B,), and m - 1, the index of each row's last valid step (B,) int64."""
+    steps = valid.shape[1]
+    powers = gamma ** torch.arange(steps, dtype=rewards.dtype, device=rewards.device)  # (n,)
+    mask = valid.to(rewards.dtype)
+    m = valid.sum(dim=1)  # (B,)
+    return (rewards * mask * powers).sum(dim=1), gamma ** m.to(rewards.dtype), m - 1
 
 
 def compute_loss_pi(actor, critic, actor_features: torch.Tensor, critic_features: torch.Tensor, alpha: torch.Tensor, generator=None):
@@ -164,18 +178,31 @@ class SAC:
         """Env units to the policy's [-1, 1] (for actions stored in the buffer)."""
         return (env_action - self.action_bias) / self.action_scale
 
-    def update(self, batch: Batch, reward_fn: RewardFn | None = None) -> dict[str, float]:
+    def update(self, batch: Batch, reward_fn: RewardFn | None = None, valid: torch.Tensor | None = None) -> dict[str, float]:
         """One gradient step of critics, actor and temperature on ``batch``.
 
         ``reward_fn(batch)`` gives the (B,) reward to optimise; by default the env's ``batch.reward``.
-        Batch actions are in env units; the networks see them rescaled to [-1, 1].
+        Batch actions are in env units; the networks see them rescaled to [-1, 1]. With ``valid``
+        (B, n), ``batch`` holds n consecutive steps of B sequences (step-major, as
+        :meth:`ReplayBuffer.sample_sequences` gives) and the critics learn n-step returns over each
+        sequence's valid steps (rewards of the later steps without their entropy terms).
         """
-        reward = batch.reward if reward_fn is None else reward_fn(batch)
+        gamma, last = self.config.gamma, None
+        if valid is None:
+            reward = batch.reward if reward_fn is None else reward_fn(batch)
+            step_reward = reward
+        else:
+            b, n = valid.shape
+            rewards = (batch.reward if reward_fn is None else reward_fn(batch)).view(n, b).T  # (B, n)
+            step_reward = rewards[:, 0]
+            reward, gamma, last_step = n_step_return(rewards, valid, gamma)
+            last = batch.rows(last_step * b + torch.arange(b, device=last_step.device))
+            batch = batch.rows(slice(0, b))
         batch = batch._replace(action=self.to_unit_action(batch.action))
         alpha = self.alpha
 
         loss_q, features, info = compute_loss_q(
-            self.critic, self.critic_target, self.actor, self.actor_encoder, batch, reward, alpha, self.config.gamma, self.generator
+            self.critic, self.critic_target, self.actor, self.actor_encoder, batch, reward, alpha, gamma, self.generator, last
         )
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()
@@ -199,7 +226,7 @@ class SAC:
             "loss_pi": loss_pi.detach(),
             "alpha": alpha,
             "entropy": -logp.mean(),
-            "reward": reward.detach().mean(),
+            "reward": step_reward.detach().mean(),
             **info,
         }
 

@@ -277,9 +277,14 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if run.step > c.sac.warmup_steps and len(buffer) >= max(c.sac.batch_size, c.sac.warmup_steps):
             run.update_credit += c.sac.updates_per_step
             while run.update_credit >= 1.0:
-                batch = buffer.sample(c.sac.batch_size, run.rng, run.relabel)
-                info_m = reward.update(batch)  # the reward's model, then the policy on its reward
-                info_u = {**agent.update(batch, reward), **info_m}
+                if c.sac.n_step == 1:
+                    batch = buffer.sample(c.sac.batch_size, run.rng, run.relabel)
+                    info_m = reward.update(batch)  # the reward's model, then the policy on its reward
+                    info_u = {**agent.update(batch, reward), **info_m}
+                else:  # n steps of each sequence; the reward's model learns from their first steps
+                    batch, valid = buffer.sample_sequences(c.sac.batch_size, c.sac.n_step, run.rng, run.relabel)
+                    info_m = reward.update(batch.rows(slice(0, c.sac.batch_size)))
+                    info_u = {**agent.update(batch, reward, valid), **info_m}
                 run.update_credit -= 1.0
 
         if run.step % c.train.eval_every == 0 or run.step == c.train.steps:
