@@ -3,13 +3,15 @@ feature, the modules' models learning, and COIL-Forward singling out interaction
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
 import coil  # noqa: F401
-from coil.config import NetConfig, RewardConfig, SACConfig
+from coil.config import BufferConfig, NetConfig, RewardConfig, SACConfig
 from coil.envs.pilots import stacking_pilot
 from coil.rewards import (
     METHODS,
@@ -271,6 +273,19 @@ def test_pilot_play_records_interactions_and_their_exact_reward(env_id):
     goal_a = buf.goal[:n, 0]
     held_column = {"coil/StackingBox-v0": 5, "coil/MagneticBlocks-v0": 7}[env_id]
     np.testing.assert_array_equal(held_a, buf.next_objects[np.arange(n), goal_a, held_column] > 0.5)
+
+
+def test_pilot_play_draws_counterfactuals_with_the_given_buffer_config():
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    # B "moved" by zero noise is B put on the floor where it is: nothing changes while every box is on the floor
+    still = BufferConfig(intervention="gaussian", noise_std=0.0)
+    buf = pilot_play(env, 300, seed=0, pilot_fraction=1.0, oracle_samples=2, buffer_config=still)
+    assert buf.config == dataclasses.replace(still, capacity=300)
+    flat = (buf.objects[:300, :, 2] == 0).all(1) & (buf.next_objects[:300, :, 2] == 0).all(1)
+    assert flat.sum() > 50
+    np.testing.assert_array_equal(buf.extras["oracle"][:300][flat], 0.0)
+    moved = pilot_play(env, 300, seed=0, pilot_fraction=1.0, oracle_samples=2)  # the default draws B from the buffer
+    assert moved.extras["oracle"][:300][flat].max() > 0.1
 
 
 def test_pilot_play_records_magnetic_blocks_labels_of_the_next_state():

@@ -183,7 +183,14 @@ def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: i
 
 
 def pilot_play(
-    env, steps: int, seed: int = 0, pilot_fraction: float = 0.6, noise: float = 0.3, oracle_samples: int = 4, policy: Callable[[dict], np.ndarray] | None = None
+    env,
+    steps: int,
+    seed: int = 0,
+    pilot_fraction: float = 0.6,
+    noise: float = 0.3,
+    oracle_samples: int = 4,
+    policy: Callable[[dict], np.ndarray] | None = None,
+    buffer_config: BufferConfig | None = None,
 ) -> ReplayBuffer:
     """Transitions in which the goal interaction happens: each episode is played either by the env's
     scripted pilot with Gaussian action noise (probability ``pilot_fraction``; the first always is)
@@ -195,8 +202,10 @@ def pilot_play(
     scratch copy of the env that many extra times), ``"onset"``, True on the step where A and B
     start to interact (A put on B, A connected to B), ``"held_a"``, True while A is held after
     the step, and for envs with state labels (both of coil's) ``"labels"``, the labels of the
-    state after the step in the order of ``env.unwrapped.LABELS``. The data the tutorials and the
-    reward tests judge learned rewards on."""
+    state after the step in the order of ``env.unwrapped.LABELS``. ``buffer_config`` (its capacity
+    replaced by ``steps``) sets how counterfactual states of B are drawn, for the oracle here and
+    for rewards later computed on the returned buffer (a run's own, in ``coil analyze``). The data
+    the tutorials and the reward tests judge learned rewards on."""
     extras = {"onset": ((), np.bool_), "held_a": ((), np.bool_)}
     labels = getattr(env.unwrapped, "LABELS", None)
     if labels:
@@ -204,7 +213,8 @@ def pilot_play(
     if oracle_samples:
         extras["oracle"] = ((), np.float32)
         scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
-    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=steps), extras=extras, object_columns=object_columns(env))
+    config = dataclasses.replace(buffer_config or BufferConfig(), capacity=steps)
+    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, config, extras=extras, object_columns=object_columns(env))
     pilot, rng = policy or pilot_for(env), np.random.default_rng(seed)
     low, high = env.action_space.low, env.action_space.high
     obs, info = env.reset(seed=seed)
@@ -223,7 +233,7 @@ def pilot_play(
             row["labels"] = [next_info["labels"][name] for name in labels]
         if oracle_samples:
             cf = counterfactual_rows(buffer, obs, oracle_samples, rng)
-            row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf)
+            row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf, config.move_held)
         buffer.add(obs, action, reward, next_obs, terminated, row)
         obs, info = next_obs, next_info
         if terminated or truncated:
