@@ -10,6 +10,7 @@ import pytest
 import torch
 
 import coil  # noqa: F401
+import coil.sac
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
 from coil.sac import SAC, colored_noise, compute_loss_pi, compute_loss_q, n_step_return, polyak_update
@@ -142,29 +143,19 @@ def test_one_step_sequences_update_exactly_as_plain_batches():
     torch.testing.assert_close(params(a), params(b), rtol=0, atol=0)
 
 
-def test_an_n_step_target_bootstraps_after_the_last_valid_step():
+def test_an_n_step_target_bootstraps_after_the_last_valid_step(monkeypatch):
     env, buf = collect("coil/StackingBox-v0", 300)
     agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16, gamma=0.9), SMALL, seed=0)
     batch, valid = buf.sample_sequences(16, 3, np.random.default_rng(0))
     rewards = torch.rand(3 * 16)
     captured = {}
 
-    def reward_fn(b):
-        return rewards
-
-    original = compute_loss_q
-
     def spy(*args):
         captured["args"] = args
-        return original(*args)
+        return compute_loss_q(*args)
 
-    import coil.sac as sac_module
-
-    sac_module.compute_loss_q, saved = spy, sac_module.compute_loss_q
-    try:
-        agent.update(batch, reward_fn, valid)
-    finally:
-        sac_module.compute_loss_q = saved
+    monkeypatch.setattr(coil.sac, "compute_loss_q", spy)
+    agent.update(batch, lambda b: rewards, valid)
     _, _, _, _, first, ret, _, gamma, _, last = captured["args"]
     r = rewards.view(3, 16).T
     for j in range(16):  # a plain loop over each sequence as the oracle
