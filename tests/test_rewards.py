@@ -124,6 +124,31 @@ def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
     assert r[events].mean() > 5 * r[~events].mean()
 
 
+def test_predicted_forward_target_leaves_out_the_models_own_error(data):
+    """With a counterfactual identical to the facts (gaussian intervention of zero noise), B cannot
+    matter: the reward against the factual prediction is exactly 0, while the paper's reward
+    against the observed next state is the model's prediction error (Forward-Curiosity's reward)."""
+    env, buf = data
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
+    same = dataclasses.replace(buf.config, intervention="gaussian", noise_std=0.0)
+    buf.config, saved = same, buf.config
+    try:
+        batch = buf.sample(256, np.random.default_rng(3))
+        rewards = {}
+        for target in ("observed", "predicted"):
+            config = RewardConfig(normalize=False, forward_target=target)
+            torch.manual_seed(5)
+            reward = make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, config, seed=0)
+            rewards[target] = reward(batch)
+        torch.manual_seed(5)
+        curiosity = make_reward("forward-curiosity", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(normalize=False), seed=0)
+    finally:
+        buf.config = saved
+    assert rewards["predicted"].abs().max() < 1e-10
+    torch.testing.assert_close(rewards["observed"], curiosity(batch))  # the same untrained model
+    assert rewards["observed"].mean() > 1e-3
+
+
 def test_unknown_method_is_rejected(data):
     env, buf = data
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)

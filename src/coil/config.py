@@ -187,6 +187,14 @@ class RewardConfig:
     """The intrinsic reward's own model and the normalisation of what SAC sees."""
 
     counterfactuals: int = param(4, "counterfactual samples o_B~ per transition (K), averaged", 1, 64, integer=True)
+    forward_target: str = param(
+        "observed",
+        "what COIL-Forward compares the counterfactual prediction f(s~, a) with: 'observed', A's actual next state "
+        "(eq. 1 as the paper writes it; the reward then also holds the model's own error, which pays whatever it "
+        "predicts badly, as curiosity does), or 'predicted', the model's factual prediction f(s, a) (the form of "
+        "COIL-SF's eq. 5: only the change the model attributes to B)",
+        choices=("observed", "predicted"),
+    )
     lr: float = param(3e-4, "learning rate of the reward's model (forward model, successor features, RND)", 1e-7, 1.0)
     sf_gamma: float = param(0.9, "discount of the successor features (eq. 4)", 0.0, 0.9999)
     tau: float = param(0.005, "Polyak rate of the successor features' target network", 0.0, 1.0)

@@ -81,9 +81,10 @@ def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, goal: to
     return out
 
 
-def coil_forward_reward(o_a_next: torch.Tensor, pred_cf: torch.Tensor) -> torch.Tensor:
-    """||o_A' - f(s~, a)||^2 averaged over K counterfactuals: (B, D), (B, K, D) -> (B,)."""
-    return ((o_a_next.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1)
+def coil_forward_reward(target: torch.Tensor, pred_cf: torch.Tensor) -> torch.Tensor:
+    """||o_A' - f(s~, a)||^2 averaged over K counterfactuals, with ``target`` o_A' (or the factual
+    prediction f(s, a), ``RewardConfig.forward_target``): (B, D), (B, K, D) -> (B,)."""
+    return ((target.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1)
 
 
 def coil_sf_reward(psi: torch.Tensor, psi_cf: torch.Tensor) -> torch.Tensor:
@@ -320,7 +321,8 @@ class ForwardReward(RewardModule):
         k = self.config.counterfactuals
         obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng, batch.next_objects))
         pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
-        return coil_forward_reward(o_a_next, pred_cf)
+        target = o_a_next if self.config.forward_target == "observed" else self.model(batch.obs, batch.action)
+        return coil_forward_reward(target, pred_cf)
 
 
 class SuccessorReward(RewardModule):
