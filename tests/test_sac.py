@@ -69,6 +69,40 @@ def test_critic_learns_a_known_reward_with_no_bootstrapping():
     assert torch.mean((q2 - target) ** 2) < 0.02 * target.var()
 
 
+class ActionReward:
+    """A reward that is a known function of the action: -(a0 - 0.5)^2 - (a1 + 0.3)^2 (env units)."""
+
+    of_state_action = True
+
+    def raw_state_action(self, obs, action, next_objects=None):
+        return -((action[:, 0] - 0.5) ** 2) - (action[:, 1] + 0.3) ** 2
+
+    def scaled(self, r):
+        return r
+
+    def __call__(self, batch):
+        return self.raw_state_action(batch.obs, batch.action)
+
+
+def test_model_reward_leaves_the_critics_the_rest_and_the_actor_follows_the_rewards_gradient():
+    """SACConfig.model_reward with gamma = 0: Q is the reward alone, so the critics learn 0 and the
+    actor's deterministic action goes to the reward's maximum, through the reward's own gradient."""
+    env, buf = collect("coil/StackingBox-v0", 1000, num_objects=3)
+    config = SACConfig(gamma=0.0, model_reward=True, init_alpha=1e-3, lr_alpha=1e-7, lr_actor=3e-3)
+    agent = SAC(env.observation_space, env.action_space, config, SMALL, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        agent.update(buf.sample(128, rng), ActionReward())
+    batch = buf.sample(256, rng)
+    with torch.no_grad():
+        q1, q2 = agent.critic(batch.obs, agent.to_unit_action(batch.action))
+        action, _ = agent.actor(agent.actor_encoder(batch.obs), deterministic=True)
+    assert q1.abs().max() < 0.05 and q2.abs().max() < 0.05
+    np.testing.assert_allclose(action[:, :2].mean(0).numpy(), [0.5, -0.3], atol=0.05)
+    with pytest.raises(ValueError, match="function of \\(s, a\\)"):
+        agent.update(batch, lambda b: b.reward)  # a reward that needs the observed next state
+
+
 def test_entropy_temperature_falls_while_the_policy_is_too_random():
     env, buf = collect("Pendulum-v1", 500)
     agent = SAC(env.observation_space, env.action_space, SACConfig(init_alpha=1.0, lr_alpha=1e-2, target_entropy=-5.0), SMALL, seed=0)
@@ -156,7 +190,7 @@ def test_an_n_step_target_bootstraps_after_the_last_valid_step(monkeypatch):
 
     monkeypatch.setattr(coil.sac, "compute_loss_q", spy)
     agent.update(batch, lambda b: rewards, valid)
-    _, _, _, _, first, ret, _, gamma, _, last = captured["args"]
+    _, _, _, _, first, ret, _, gamma, _, last, _ = captured["args"]
     r = rewards.view(3, 16).T
     for j in range(16):  # a plain loop over each sequence as the oracle
         m = int(valid[j].sum())

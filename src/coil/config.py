@@ -97,6 +97,14 @@ class SACConfig:
         64,
         integer=True,
     )
+    model_reward: bool = param(
+        False,
+        "the critics learn Q(s, a) - r(s, a) and the reward is added from the reward's own model at each action "
+        "(one-step model-based value expansion): the actor then follows the model's own gradient of the reward, so a "
+        "rare, sharp interaction (a stacking) is not left to the critics to learn from its few samples; for rewards "
+        "that are a function of (s, a): COIL-SF, COIL-Forward with forward_target 'predicted'; 1-step returns only",
+        choices=(True, False),
+    )
     updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
     warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
     noise_color: float = param(
@@ -111,6 +119,8 @@ class SACConfig:
 
     def __post_init__(self):
         validate(self)
+        if self.model_reward and self.n_step > 1:
+            raise ValueError("SACConfig.model_reward works with 1-step returns only (n_step=1)")
 
 
 @dataclass(frozen=True)

@@ -273,6 +273,21 @@ class RewardModule(nn.Module):
     def raw(self, batch: Batch) -> torch.Tensor:
         raise NotImplementedError
 
+    def raw_state_action(self, obs: Obs, action: torch.Tensor, next_objects: torch.Tensor | None = None) -> torch.Tensor:
+        """The reward as a differentiable function of the state and an action (env units), for the
+        rewards that are one (:attr:`of_state_action`): (B,). ``next_objects``, where known, tell
+        the intervention where the agent grabs B."""
+        raise ValueError(f"{type(self).__name__} is not a function of (s, a) alone")
+
+    @property
+    def of_state_action(self) -> bool:
+        """Whether :meth:`raw_state_action` exists (the reward does not need the observed next state)."""
+        return False
+
+    def scaled(self, r: torch.Tensor) -> torch.Tensor:
+        """``r`` under the current normalisation, without updating it."""
+        return r / (self.scale.mean_square.sqrt() + self.scale.eps) if self.config.normalize else r
+
     def loss(self, batch: Batch) -> torch.Tensor | None:
         return None
 
@@ -314,15 +329,27 @@ class ForwardReward(RewardModule):
         o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
         return ((self.model(batch.obs, batch.action) - o_a_next) ** 2).sum(-1).mean()
 
+    @property
+    def of_state_action(self) -> bool:
+        return self.counterfactual and self.config.forward_target == "predicted"
+
+    def _counterfactual_predictions(self, obs: Obs, action: torch.Tensor, next_objects) -> torch.Tensor:
+        k = self.config.counterfactuals
+        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, obs.objects, obs.goal, k, self.rng, next_objects))
+        return self.model(obs_cf, action.repeat_interleave(k, 0)).view(len(action), k, -1)  # (B, K, D)
+
+    def raw_state_action(self, obs, action, next_objects=None):
+        if not self.of_state_action:
+            return super().raw_state_action(obs, action, next_objects)
+        return coil_forward_reward(self.model(obs, action), self._counterfactual_predictions(obs, action, next_objects))
+
     def raw(self, batch):
         o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
         if not self.counterfactual:
             return prediction_error(o_a_next, self.model(batch.obs, batch.action))
-        k = self.config.counterfactuals
-        obs_cf = _repeat_obs(batch.obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng, batch.next_objects))
-        pred_cf = self.model(obs_cf, batch.action.repeat_interleave(k, 0)).view(len(o_a_next), k, -1)  # (B, K, D)
-        target = o_a_next if self.config.forward_target == "observed" else self.model(batch.obs, batch.action)
-        return coil_forward_reward(target, pred_cf)
+        if self.of_state_action:
+            return self.raw_state_action(batch.obs, batch.action, batch.next_objects)
+        return coil_forward_reward(o_a_next, self._counterfactual_predictions(batch.obs, batch.action, batch.next_objects))
 
 
 class SuccessorReward(RewardModule):
@@ -358,15 +385,24 @@ class SuccessorReward(RewardModule):
             torch._foreach_lerp_(list(self.psi_target.parameters()), list(self.psi.parameters()), self.config.tau)
         return metrics
 
-    def raw(self, batch):
-        obs, action = batch.obs, self._action(batch.action)
-        psi = self.psi(obs, action)  # (B, d)
+    @property
+    def of_state_action(self) -> bool:
+        return self.counterfactual
+
+    def raw_state_action(self, obs, action, next_objects=None):
         if not self.counterfactual:
-            return prediction_error(self.psi(batch.next_obs, action), psi)
+            return super().raw_state_action(obs, action, next_objects)
+        psi = self.psi(obs, action)  # (B, d)
         k = self.config.counterfactuals
-        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, batch.objects, batch.goal, k, self.rng, batch.next_objects))
+        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, obs.objects, obs.goal, k, self.rng, next_objects))
         psi_cf = self.psi(obs_cf, action.repeat_interleave(k, 0)).view(len(psi), k, -1)  # (B, K, d)
         return coil_sf_reward(psi, psi_cf)
+
+    def raw(self, batch):
+        if self.counterfactual:
+            return self.raw_state_action(batch.obs, batch.action, batch.next_objects)
+        action = self._action(batch.action)
+        return prediction_error(self.psi(batch.next_obs, action), self.psi(batch.obs, action))
 
 
 class Oracle(RewardModule):

@@ -58,18 +58,21 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
         torch._foreach_lerp_(target_params, params, tau)
 
 
-def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None):
+def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None, model_reward=None):
     """Soft Bellman error of both critics against the clipped double-Q target.
 
     ``gamma`` is a float or a (B,) discount per row; the target bootstraps from ``last``'s next
-    states (the last step of an n-step return; by default ``batch`` itself). Returns the loss, the
-    (detached) state features the critic computed, and diagnostics."""
+    states (the last step of an n-step return; by default ``batch`` itself). With
+    ``model_reward(obs, action)`` (B,) the critics hold Q minus the reward of their own action
+    (``SACConfig.model_reward``): the bootstrap adds it back at the next state. Returns the loss,
+    the (detached) state features the critic computed, and diagnostics."""
     last = batch if last is None else last
     with torch.no_grad():
         next_obs = last.next_obs
         a_next, logp_next = actor(actor_encoder(next_obs), generator=generator)  # (B, A), (B,)
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
-        target = reward + gamma * (1.0 - last.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
+        q_next = torch.min(q1_t, q2_t) if model_reward is None else torch.min(q1_t, q2_t) + model_reward(next_obs, a_next)
+        target = reward + gamma * (1.0 - last.done) * (q_next - alpha * logp_next)  # (B,)
     features = critic.encoder(batch.obs)  # (B, F)
     q1, q2 = critic.heads(features, batch.action)
     loss = 0.5 * ((q1 - target) ** 2).mean() + 0.5 * ((q2 - target) ** 2).mean()
@@ -87,12 +90,15 @@ def n_step_return(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> t
     return (rewards * mask * powers).sum(dim=1), gamma ** m.to(rewards.dtype), m - 1
 
 
-def compute_loss_pi(actor, critic, actor_features: torch.Tensor, critic_features: torch.Tensor, alpha: torch.Tensor, generator=None):
+def compute_loss_pi(actor, critic, actor_features: torch.Tensor, critic_features: torch.Tensor, alpha: torch.Tensor, generator=None, model_reward=None):
     """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised); the critics' state features
-    come detached, the actor's are the same (shared encoder) or its own encoder's."""
+    come detached, the actor's are the same (shared encoder) or its own encoder's. With
+    ``model_reward(action)`` (B,), Q is the critics' plus the reward's model at the action,
+    differentiated through that model."""
     action, logp = actor(actor_features, generator=generator)
     q1, q2 = critic.heads(critic_features, action)
-    return (alpha * logp - torch.min(q1, q2)).mean(), logp.detach()
+    q = torch.min(q1, q2) if model_reward is None else torch.min(q1, q2) + model_reward(action)
+    return (alpha * logp - q).mean(), logp.detach()
 
 
 def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entropy: float) -> torch.Tensor:
@@ -187,7 +193,15 @@ class SAC:
         :meth:`ReplayBuffer.sample_sequences` gives) and the critics learn n-step returns over each
         sequence's valid steps (rewards of the later steps without their entropy terms).
         """
-        gamma, last = self.config.gamma, None
+        gamma, last, model_reward = self.config.gamma, None, None
+        if self.config.model_reward:
+            if not getattr(reward_fn, "of_state_action", False):
+                raise ValueError("SACConfig.model_reward needs a reward that is a function of (s, a): coil-sf, or coil-forward with forward_target 'predicted'")
+
+            def model_reward(obs, unit_action):  # the normalised reward of the policy's actions
+                env_action = unit_action * self.action_scale + self.action_bias
+                return reward_fn.scaled(reward_fn.raw_state_action(obs, env_action))
+
         if valid is None:
             reward = batch.reward if reward_fn is None else reward_fn(batch)
             step_reward = reward
@@ -202,14 +216,25 @@ class SAC:
         alpha = self.alpha
 
         loss_q, features, info = compute_loss_q(
-            self.critic, self.critic_target, self.actor, self.actor_encoder, batch, reward, alpha, gamma, self.generator, last
+            self.critic,
+            self.critic_target,
+            self.actor,
+            self.actor_encoder,
+            batch,
+            reward if model_reward is None else torch.zeros_like(reward),  # the critics hold Q - r
+            alpha,
+            gamma,
+            self.generator,
+            last,
+            model_reward,
         )
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()
         self.critic_opt.step()
 
         actor_features = features if self.actor_encoder is self.critic.encoder else self.actor_encoder(batch.obs)
-        loss_pi, logp = compute_loss_pi(self.actor, self.critic, actor_features, features, alpha, self.generator)
+        reward_of_action = None if model_reward is None else (lambda action: model_reward(batch.obs, action))
+        loss_pi, logp = compute_loss_pi(self.actor, self.critic, actor_features, features, alpha, self.generator, reward_of_action)
         self.actor_opt.zero_grad(set_to_none=True)
         loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
         self.actor_opt.step()

@@ -88,6 +88,11 @@ class Run:
         )
         self.scratch_env = make_env(c.train) if self.oracle else None  # replays interventions
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
+        if c.sac.model_reward and not self.reward.of_state_action:
+            raise ValueError(
+                f"SACConfig.model_reward needs a reward that is a function of (s, a); {c.train.method!r} is not "
+                "(use coil-sf, or coil-forward with RewardConfig.forward_target 'predicted')"
+            )
         self.reward.to(self.agent.device)
         self.rng = np.random.default_rng(c.train.seed)
         # a stored reward belongs to the episode's goal: only rewards computed from the batch relabel
