@@ -1,0 +1,79 @@
+"""Diagnostic: what a Stacking Box run's critic and reward make of carrying A onto B.
+
+A (box 0) is put at a distance ``gap`` to the left of B (box 1), the third box in a far corner,
+the cursor on A's centre, and A is grabbed; then for the actions toward B (+x at full speed),
+hold still, away from B, sideways (+y) and the run's own deterministic action, prints the
+critics' Q (min of the twins; with ``SACConfig.model_reward`` the critics' part plus the reward's
+model at that action) and the normalised reward the run's model pays for the step's real
+outcome. At gap 0.8 one step toward B stacks A on it. 8 layouts per gap. The counterfactual
+states come from the run's saved replay buffer, or else from 5,000 steps of its policy. Usage::
+
+    python benchmarks/critic_probe.py RUN_DIR
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import coil  # noqa: F401
+from coil.buffer import Batch
+from coil.rewards import pilot_play
+from coil.trainer import BUFFER, CHECKPOINT, Run, load_checkpoint, read_config
+
+ACTIONS = {"toward": [1.0, 0.0, 1.0], "still": [0.0, 0.0, 1.0], "away": [-1.0, 0.0, 1.0], "sideways": [0.0, 1.0, 1.0]}
+GAPS = (0.8, 1.0, 1.3, 1.8, 2.5)
+
+
+def tensors(x) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(x), dtype=torch.float32).unsqueeze(0)
+
+
+def main(run_dir: Path) -> None:
+    run = Run(read_config(run_dir))
+    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    agent, reward = run.agent, run.reward
+    if (run_dir / BUFFER).exists():
+        run.load_buffer_state(torch.load(run_dir / BUFFER, weights_only=True))
+    elif hasattr(reward, "buffer"):  # no saved buffer: draw B~ from 5,000 steps of the run's own policy
+        reward.buffer = pilot_play(run.env, 5000, seed=1, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=agent.act, buffer_config=run.config.buffer)
+    env = gym.make("coil/StackingBox-v0", num_objects=3).unwrapped
+    print(f"{run_dir}: step {run.step}; Q / reward of the step, mean over 8 layouts")
+    print("| gap | " + " | ".join(list(ACTIONS) + ["policy"]) + " | policy's x velocity |")
+    print("|---|" + "---|" * (len(ACTIONS) + 2))
+    for gap in GAPS:
+        cells = {name: [] for name in [*ACTIONS, "policy"]}
+        xs = []
+        for trial in range(8):
+            rng = np.random.default_rng(trial)
+            y, xa = rng.uniform(-2, 2), rng.uniform(-2.5, 2.5 - gap)
+            corner = np.array([-2.5 if xa > 0 else 2.5, -2.5 if y > 0 else 2.5])
+            layout = {"objects": np.array([[xa, y], [xa + gap, y], corner]), "agent": np.array([xa, y])}
+            obs, _ = env.reset(seed=trial, options={"goal": (0, 1), "layout": layout})
+            obs, *_ = env.step(np.array([0.0, 0.0, 1.0]))  # grab A
+            o = agent.obs_to_tensors(obs)
+            policy = agent.act(obs, deterministic=True)
+            xs.append(policy[0])
+            for name, a in [*ACTIONS.items(), ("policy", list(policy))]:
+                a_env = torch.tensor([a], dtype=torch.float32)
+                state = env.get_state()
+                nxt, *_ = env.step(np.asarray(a, dtype=np.float32))
+                env.set_state(state)
+                batch = Batch(tensors(obs["objects"]), tensors(obs["agent"]), torch.tensor([[0, 1]]), a_env, torch.zeros(1),
+                              tensors(nxt["objects"]), tensors(nxt["agent"]), torch.zeros(1), {})
+                with torch.no_grad():
+                    q = torch.min(*agent.critic(o, agent.to_unit_action(a_env)))
+                    if run.config.sac.model_reward:
+                        q = q + reward.scaled(reward.raw_state_action(o, a_env))
+                    r = reward.scaled(reward.raw(batch))
+                cells[name].append((float(q), float(r)))
+        row = " | ".join(f"{np.mean([c[0] for c in v]):.2f} / {np.mean([c[1] for c in v]):.2f}" for v in cells.values())
+        print(f"| {gap} | {row} | {' '.join(f'{x:+.2f}' for x in xs)} |")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]))

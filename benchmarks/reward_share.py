@@ -1,0 +1,72 @@
+"""Diagnostic: where a Stacking Box COIL-Forward run's learned reward goes on its own replay data.
+
+Reads a run directory with a saved replay buffer (``--train-save-buffer true``; the campaigns
+save theirs), draws 20,000 of its last 30,000 transitions, and prints per kind of event (A
+stacked, A falls, grab A, release A, holding A still or moving, A free and moving, A at rest): the
+share of transitions, the mean normalised reward and its share of all reward, and two parts of
+it: the forward model's factual error ||o_A' - f(s, a)||^2 and the prediction difference
+||f(s, a) - f(s~, a)||^2 (what ``RewardConfig.forward_target='predicted'`` pays). A JSON object
+of ``BufferConfig`` fields redraws the counterfactuals another way. Usage::
+
+    python benchmarks/reward_share.py RUN_DIR ['{"min_distance": 0.72, "distance_metric": "chebyshev"}']
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coil.rewards import _repeat_obs, counterfactual_objects, gather_object, prediction_error
+from coil.trainer import BUFFER, CHECKPOINT, Run, load_checkpoint, read_config
+
+
+def main(run_dir: Path, buffer_overrides: dict) -> None:
+    run = Run(read_config(run_dir))
+    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    run.load_buffer_state(torch.load(run_dir / BUFFER, weights_only=True))
+    run.buffer.config = dataclasses.replace(run.buffer.config, **buffer_overrides)
+    model = run.reward.model
+    n = len(run.buffer)
+    idx = np.random.default_rng(0).integers(max(0, n - 30_000), n, 20_000)
+    b = run.buffer._batch(idx, run.buffer.goal[idx].astype(np.int64))
+    scale = float(run.reward.scale.mean_square.sqrt())
+    k = run.config.reward.counterfactuals
+    with torch.no_grad():
+        r = run.reward.raw(b).numpy() / scale
+        pred = model(b.obs, b.action)
+        factual = prediction_error(gather_object(b.next_objects, b.goal[:, 0]), pred).numpy() / scale
+        obs_cf = _repeat_obs(b.obs, counterfactual_objects(run.buffer, b.objects, b.goal, k, np.random.default_rng(1), b.next_objects))
+        pred_cf = model(obs_cf, b.action.repeat_interleave(k, 0)).view(len(idx), k, -1)
+        difference = ((pred.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1).numpy() / scale
+    o, o2, g = b.objects.numpy(), b.next_objects.numpy(), b.goal.numpy()
+    rows = np.arange(len(idx))
+    a, a2 = o[rows, g[:, 0]], o2[rows, g[:, 0]]  # columns x, y, z, vx, vy, held
+    held, held2 = a[:, 5] > 0.5, a2[:, 5] > 0.5
+    up, down = a2[:, 2] > a[:, 2] + 0.5, a2[:, 2] < a[:, 2] - 0.5
+    moved = np.linalg.norm(a2[:, :2] - a[:, :2], axis=1)
+    level = ~up & ~down
+    events = {
+        "A stacked (level up)": up,
+        "A falls (level down)": down & ~up,
+        "grab A": ~held & held2 & ~up,
+        "release A": held & ~held2 & ~up,
+        "hold A, moved < 0.05": held & held2 & level & (moved < 0.05),
+        "hold A, moved >= 0.05": held & held2 & level & (moved >= 0.05),
+        "A free, moving": ~held & ~held2 & level & (moved > 0.01),
+        "A free, at rest": ~held & ~held2 & level & (moved <= 0.01),
+    }
+    print(f"{run_dir}: step {run.step}, {len(idx)} transitions, normalised by {scale:.4g}")
+    print("| event | share of transitions | mean reward | share of reward | factual error | prediction difference |")
+    print("|---|---|---|---|---|---|")
+    for name, m in events.items():
+        if m.any():
+            print(f"| {name} | {m.mean():.3f} | {r[m].mean():.3f} | {r[m].sum() / r.sum():.3f} | {factual[m].mean():.3f} | {difference[m].mean():.3f} |")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), json.loads(sys.argv[2]) if len(sys.argv) > 2 else {})
