@@ -230,3 +230,31 @@ def test_sequences_do_not_run_past_the_write_position():
     batch, valid = buf.sample_sequences(200, 2, np.random.default_rng(1))
     starts = batch.reward[:200]
     assert valid[starts == 14, 1].sum() == 0 and valid[starts == 9, 1].all()  # 9 -> 10 continues across the ring's end
+
+
+def test_prioritised_replay_draws_rows_in_proportion_to_their_priority():
+    """Against the definition: P(i) = (|delta_i| + eps)^alpha / sum, weights (N P(i))^-beta / max."""
+    from coil.buffer import PRIORITY_EPS
+
+    buf = filled(capacity=4, steps=4, priority=0.5, priority_correction=0.7)
+    rng = np.random.default_rng(0)
+    assert np.all(buf.priorities[:4] == 1.0)  # new rows: the largest priority so far
+    errors = np.array([0.0, 1.0, 3.0, 8.0])
+    buf.update_priorities(np.arange(4), torch.tensor(errors))
+    expected = (errors + PRIORITY_EPS) ** 0.5
+    expected /= expected.sum()
+    counts = np.zeros(4)
+    for _ in range(200):
+        batch, rows, weights = buf.sample_prioritized(500, rng)
+        counts += np.bincount(rows, minlength=4)
+        np.testing.assert_array_equal(batch.reward.numpy(), buf.reward[rows])  # the batch is those rows
+    np.testing.assert_allclose(counts / counts.sum(), expected, atol=0.005)
+    w = (4 * expected[rows]) ** -0.7
+    np.testing.assert_allclose(weights.numpy(), w / w.max(), rtol=1e-5)
+    buf.add(fake_obs(9), np.zeros(2, np.float32), 0.0, fake_obs(10), False, {"labels": np.zeros(7, bool)})
+    assert buf.priorities[0] == pytest.approx((8.0 + PRIORITY_EPS) ** 0.5)  # the newest row, at the maximum
+
+
+def test_prioritised_sampling_needs_priorities():
+    with pytest.raises(ValueError, match="priority"):
+        filled(capacity=4, steps=4).sample_prioritized(2, np.random.default_rng(0))

@@ -82,6 +82,27 @@ def test_resume_continues_where_the_run_stopped(tmp_path):
     assert saved["size"] == 240 and saved["step"] == 240  # and so did the saved replay buffer
 
 
+def test_a_prioritised_run_keeps_its_priorities_across_a_resume(tmp_path):
+    run = tmp_path / "run"
+    config = tiny(run, steps=120, save_buffer=True)
+    config = dataclasses.replace(config, buffer=dataclasses.replace(config.buffer, priority=0.6))
+    train(config)
+    saved = torch.load(run / BUFFER, weights_only=True)
+    priorities = saved["priorities"].numpy()
+    assert priorities.shape == (120,) and len(np.unique(priorities)) > 10  # TD errors were written back
+    loaded = coil.trainer.Run(read_config(run))
+    loaded.load_buffer_state(saved)
+    np.testing.assert_array_equal(loaded.buffer.priorities[:120], priorities)
+    assert loaded.buffer.max_priority == saved["max_priority"]
+
+
+def test_prioritised_replay_with_n_step_returns_is_a_clear_error(tmp_path):
+    config = tiny(tmp_path / "run", steps=120)
+    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, n_step=3), buffer=dataclasses.replace(config.buffer, priority=0.6))
+    with pytest.raises(ValueError, match="1-step"):
+        train(config)
+
+
 def test_a_moved_run_directory_resumes_where_it_now_is(tmp_path):
     train(tiny(tmp_path / "old", steps=120))
     (tmp_path / "old").rename(tmp_path / "new")

@@ -84,6 +84,10 @@ def object_columns(env) -> tuple[str, ...]:
     return tuple(getattr(env.unwrapped, "object_columns", ()))
 
 
+PRIORITY_EPS = 1e-3
+"""Added to |TD error| in prioritised replay, so that every stored transition can be drawn."""
+
+
 class ReplayBuffer:
     """A NumPy ring buffer of object-centric transitions, stored as float32.
 
@@ -128,6 +132,9 @@ class ReplayBuffer:
         self.extras = {k: np.zeros((c, *shape), dtype=dtype) for k, (shape, dtype) in (extras or {}).items()}
         self.pos = 0  # where the next transition goes
         self.size = 0
+        # prioritised replay: each row's (|TD error| + PRIORITY_EPS)^alpha, new rows at the largest so far
+        self.priorities = np.zeros(c, dtype=np.float64) if config.priority > 0 else None
+        self.max_priority = 1.0
 
     def __len__(self) -> int:
         return self.size
@@ -152,6 +159,8 @@ class ReplayBuffer:
         self.done[i] = float(terminated)
         for k, v in (extras or {}).items():
             self.extras[k][i] = v
+        if self.priorities is not None:
+            self.priorities[i] = self.max_priority
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -183,6 +192,27 @@ class ReplayBuffer:
             valid[i] = valid[i - 1] & follows
         goal = self._goals(idx, rng, relabel)
         return self._batch(rows.reshape(-1), np.tile(goal, (steps, 1))), self._tensor(np.ascontiguousarray(valid.T))
+
+    def sample_prioritized(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, np.ndarray, torch.Tensor]:
+        """A batch drawn by priority (``BufferConfig.priority`` > 0), the rows it came from (for
+        :meth:`update_priorities`) and their importance weights (N P(i))^-beta / max, (B,)."""
+        if self.priorities is None:
+            raise ValueError("sample_prioritized needs BufferConfig.priority > 0")
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        cdf = np.cumsum(self.priorities[: self.size])
+        idx = np.minimum(np.searchsorted(cdf, rng.random(batch_size) * cdf[-1], side="right"), self.size - 1)
+        p = self.priorities[idx] / cdf[-1]
+        weights = (self.size * p) ** -self.config.priority_correction
+        weights = torch.as_tensor(weights / weights.max(), dtype=torch.float32, device=self.device)
+        return self._batch(idx, self._goals(idx, rng, relabel)), idx, weights
+
+    def update_priorities(self, idx: np.ndarray, td_error) -> None:
+        """New priorities (|TD error| + PRIORITY_EPS)^alpha for the rows ``idx`` of a prioritised batch."""
+        error = np.abs(np.asarray(td_error.detach().cpu() if isinstance(td_error, torch.Tensor) else td_error, dtype=np.float64))
+        priority = (error + PRIORITY_EPS) ** self.config.priority
+        self.priorities[idx] = priority
+        self.max_priority = max(self.max_priority, float(priority.max()))
 
     def _starts(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         if self.size == 0:

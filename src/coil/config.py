@@ -173,6 +173,17 @@ class BufferConfig:
         "simulator's intervention (envs with a 'z' column)",
         choices=(True, False),
     )
+    priority: float = param(
+        0.0,
+        "exponent alpha of prioritised replay (Schaul et al. 2016): transitions are drawn with probability "
+        "proportional to (|TD error| + 0.001)^alpha (new ones at the highest priority so far), so that rare, "
+        "well-paid steps (a stacking) are replayed until the critics have learned them; 0 draws uniformly",
+        0.0,
+        1.0,
+    )
+    priority_correction: float = param(
+        0.4, "exponent beta of prioritised replay's importance weights (N P(i))^-beta on the critics' loss (1 corrects fully)", 0.0, 1.0
+    )
     relabel: float = param(
         0.0,
         "fraction of each sampled batch whose goal (A, B) is replaced by a random pair, so every transition teaches "

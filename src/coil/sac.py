@@ -58,14 +58,16 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
         torch._foreach_lerp_(target_params, params, tau)
 
 
-def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None, model_reward=None):
+def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None, model_reward=None, weights=None):
     """Soft Bellman error of both critics against the clipped double-Q target.
 
     ``gamma`` is a float or a (B,) discount per row; the target bootstraps from ``last``'s next
     states (the last step of an n-step return; by default ``batch`` itself). With
     ``model_reward(obs, action)`` (B,) the critics hold Q minus the reward of their own action
-    (``SACConfig.model_reward``): the bootstrap adds it back at the next state. Returns the loss,
-    the (detached) state features the critic computed, and diagnostics."""
+    (``SACConfig.model_reward``): the bootstrap adds it back at the next state. ``weights`` (B,)
+    weigh the rows' squared errors (prioritised replay's importance weights). Returns the loss,
+    the (detached) state features the critic computed, and diagnostics, among them each row's
+    ``td_error`` (B,), the twins' mean."""
     last = batch if last is None else last
     with torch.no_grad():
         next_obs = last.next_obs
@@ -75,8 +77,10 @@ def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, re
         target = reward + gamma * (1.0 - last.done) * (q_next - alpha * logp_next)  # (B,)
     features = critic.encoder(batch.obs)  # (B, F)
     q1, q2 = critic.heads(features, batch.action)
-    loss = 0.5 * ((q1 - target) ** 2).mean() + 0.5 * ((q2 - target) ** 2).mean()
-    return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
+    squared = 0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2  # (B,)
+    loss = squared.mean() if weights is None else (weights * squared).mean()
+    td_error = 0.5 * ((q1 - target).abs() + (q2 - target).abs()).detach()
+    return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean(), "td_error": td_error}
 
 
 def n_step_return(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -184,7 +188,7 @@ class SAC:
         """Env units to the policy's [-1, 1] (for actions stored in the buffer)."""
         return (env_action - self.action_bias) / self.action_scale
 
-    def update(self, batch: Batch, reward_fn: RewardFn | None = None, valid: torch.Tensor | None = None) -> dict[str, float]:
+    def update(self, batch: Batch, reward_fn: RewardFn | None = None, valid: torch.Tensor | None = None, weights: torch.Tensor | None = None) -> dict[str, float]:
         """One gradient step of critics, actor and temperature on ``batch``.
 
         ``reward_fn(batch)`` gives the (B,) reward to optimise; by default the env's ``batch.reward``.
@@ -192,6 +196,8 @@ class SAC:
         (B, n), ``batch`` holds n consecutive steps of B sequences (step-major, as
         :meth:`ReplayBuffer.sample_sequences` gives) and the critics learn n-step returns over each
         sequence's valid steps (rewards of the later steps without their entropy terms).
+        ``weights`` (B,) weigh the critics' loss per row (prioritised replay); the returned
+        ``td_error`` (B,) gives the rows' new priorities.
         """
         gamma, last, model_reward = self.config.gamma, None, None
         if self.config.model_reward:
@@ -227,6 +233,7 @@ class SAC:
             self.generator,
             last,
             model_reward,
+            weights,
         )
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()

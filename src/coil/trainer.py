@@ -88,6 +88,8 @@ class Run:
         )
         self.scratch_env = make_env(c.train) if self.oracle else None  # replays interventions
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
+        if c.buffer.priority > 0 and c.sac.n_step > 1:
+            raise ValueError("BufferConfig.priority (prioritised replay) works with 1-step returns only (SACConfig.n_step=1)")
         if c.sac.model_reward and not self.reward.of_state_action:
             raise ValueError(
                 f"SACConfig.model_reward needs a reward that is a function of (s, a); {c.train.method!r} is not "
@@ -127,7 +129,11 @@ class Run:
         n, b = len(self.buffer), self.buffer
         arrays = {name: torch.from_numpy(getattr(b, name)[:n].copy()) for name in ReplayBuffer.ARRAYS}
         extras = {name: torch.from_numpy(v[:n].copy()) for name, v in b.extras.items()}
-        return {"format": "coil-buffer-1", "step": self.step, "pos": b.pos, "size": n, "arrays": arrays, "extras": extras}
+        state = {"format": "coil-buffer-1", "step": self.step, "pos": b.pos, "size": n, "arrays": arrays, "extras": extras}
+        if b.priorities is not None:
+            state["priorities"] = torch.from_numpy(b.priorities[:n].copy())
+            state["max_priority"] = b.max_priority
+        return state
 
     def load_buffer_state(self, saved: dict) -> None:
         n, b = int(saved["size"]), self.buffer
@@ -135,6 +141,9 @@ class Run:
             getattr(b, name)[:n] = saved["arrays"][name].numpy()
         for name, v in saved["extras"].items():
             b.extras[name][:n] = v.numpy()
+        if b.priorities is not None:  # a buffer saved without priorities starts them all equal
+            b.priorities[:n] = saved["priorities"].numpy() if "priorities" in saved else 1.0
+            b.max_priority = float(saved.get("max_priority", 1.0))
         b.pos, b.size = int(saved["pos"]), n
 
 
@@ -282,7 +291,12 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if run.step > c.sac.warmup_steps and len(buffer) >= max(c.sac.batch_size, c.sac.warmup_steps):
             run.update_credit += c.sac.updates_per_step
             while run.update_credit >= 1.0:
-                if c.sac.n_step == 1:
+                if c.buffer.priority > 0:
+                    batch, rows, weights = buffer.sample_prioritized(c.sac.batch_size, run.rng, run.relabel)
+                    info_m = reward.update(batch)
+                    info_u = {**agent.update(batch, reward, weights=weights), **info_m}
+                    buffer.update_priorities(rows, info_u["td_error"])
+                elif c.sac.n_step == 1:
                     batch = buffer.sample(c.sac.batch_size, run.rng, run.relabel)
                     info_m = reward.update(batch)  # the reward's model, then the policy on its reward
                     info_u = {**agent.update(batch, reward), **info_m}
