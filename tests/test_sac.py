@@ -190,7 +190,7 @@ def test_an_n_step_target_bootstraps_after_the_last_valid_step(monkeypatch):
 
     monkeypatch.setattr(coil.sac, "compute_loss_q", spy)
     agent.update(batch, lambda b: rewards, valid)
-    _, _, _, _, first, ret, _, gamma, _, last, _ = captured["args"]
+    first, ret, gamma, last = (captured["args"][i] for i in (4, 5, 7, 9))  # batch, reward, gamma, last
     r = rewards.view(3, 16).T
     for j in range(16):  # a plain loop over each sequence as the oracle
         m = int(valid[j].sum())
