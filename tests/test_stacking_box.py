@@ -89,6 +89,25 @@ def test_cursor_is_stopped_by_the_walls():
     assert sb.ARENA_HALF - 2 * sb.AGENT_RADIUS < obs["agent"][0] <= sb.ARENA_HALF
 
 
+def test_a_cursor_carrying_a_box_stops_where_the_box_meets_the_wall():
+    """The held box stays inside, keeps its grab offset (its position tells where it is held) and
+    reports the velocity of the motion that happened: 0 while pushed against the wall."""
+    env, obs, _ = make([[2.0, 0.0], [-2.0, 0.0]], agent=[1.8, 0.1])
+    obs, *_ = env.step(act(grab=1.0))
+    offset = obs["objects"][0, :2] - obs["agent"][:2]
+    lim = sb.ARENA_HALF - sb.BOX_HALF
+    xs = []
+    for _ in range(6):
+        before = obs["objects"][0, 0]
+        obs, *_ = env.step(act(1.0, 0.0, 1.0))
+        np.testing.assert_allclose(obs["objects"][0, :2] - obs["agent"][:2], offset, atol=1e-5)
+        assert obs["objects"][0, 3] == pytest.approx((obs["objects"][0, 0] - before) / sb.DT, abs=1e-3)
+        xs.append(obs["objects"][0, 0])
+    assert xs[-1] == pytest.approx(lim, abs=1e-5) and obs["objects"][0, 3] == 0.0
+    obs, *_ = env.step(act(-1.0, 0.0, 1.0))  # and it comes back at once
+    assert obs["objects"][0, 0] == pytest.approx(lim - STEP, abs=1e-4)
+
+
 def test_held_box_moved_against_another_lands_on_top_in_that_transition():
     env, obs, _ = make([[0.0, 0.0], [1.2, 0.0]], agent=[0.0, 0.0])
     env.step(act(grab=1.0))

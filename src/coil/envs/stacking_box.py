@@ -68,7 +68,8 @@ class StackingBoxEnv(ObjectEnv):
        support until it is moved off it.
     3. **Physics.** The cursor moves at the commanded velocity (stopped by the walls); the world
        steps by ``1 / FPS`` seconds; the held box follows the cursor at the offset it was grabbed
-       with (kept inside the arena); every stacked box takes the x, y of its support.
+       with, and a cursor that carries a box stops where the box meets a wall (both then report
+       the velocity of the motion that happened); every stacked box takes the x, y of its support.
     4. **Falling.** A box whose support has moved away from under it (footprints no longer
        overlap) falls to the level below: a held box slid off its support is carried at level 0.
     5. **Stacking.** If the held box now overlaps a box it did not overlap before the step, it is
@@ -325,6 +326,7 @@ class StackingBoxEnv(ObjectEnv):
             self._grab()
 
         self._agent.linearVelocity = (vx, vy)
+        before = self._agent_xy
         self._world.Step(DT, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS)
         p, v = physics.get_position(self._agent), physics.get_velocity(self._agent)
         self._agent_xy = (physics.vec_x(p), physics.vec_y(p))
@@ -332,10 +334,9 @@ class StackingBoxEnv(ObjectEnv):
 
         self._read_floor_boxes()
         if self._held >= 0:
-            lim = ARENA_HALF - self.half
+            self._stop_at_walls(before)
             i = self._held
-            self._xy[i, 0] = min(lim, max(-lim, self._agent_xy[0] + self._held_offset[0]))
-            self._xy[i, 1] = min(lim, max(-lim, self._agent_xy[1] + self._held_offset[1]))
+            self._xy[i] = (self._agent_xy[0] + self._held_offset[0], self._agent_xy[1] + self._held_offset[1])
             self._vel[i] = self._agent_vel
         for i, s in self._stacked:
             if i == self._held:
@@ -351,6 +352,22 @@ class StackingBoxEnv(ObjectEnv):
         obs = self._observation()
         success = self._is_success()
         return obs, float(success), False, False, self._info(success, placed=success and a_support != self._goal_b)
+
+    def _stop_at_walls(self, before: tuple[float, float]) -> None:
+        """A cursor that carries a box stops where the box meets a wall: the box keeps its grab
+        offset (so where it is tells where the cursor holds it) and both report the velocity of
+        the motion that happened."""
+        lim = ARENA_HALF - self.half
+        xy, vel = list(self._agent_xy), list(self._agent_vel)
+        for k in range(2):
+            low, high = -lim - self._held_offset[k], lim - self._held_offset[k]
+            if not low <= xy[k] <= high:
+                xy[k] = min(high, max(low, xy[k]))
+                vel[k] = (xy[k] - before[k]) / DT
+        if (xy, vel) != (list(self._agent_xy), list(self._agent_vel)):
+            self._agent_xy, self._agent_vel = tuple(xy), tuple(vel)
+            self._agent.transform = (self._agent_xy, 0.0)
+            self._agent.linearVelocity = self._agent_vel
 
     # ----- observation, reward, info ---------------------------------------------------------
 
