@@ -6,7 +6,9 @@ hold still, away from B, sideways (+y) and the run's own deterministic action, p
 critics' Q (min of the twins; with ``SACConfig.model_reward`` the critics' part plus the reward's
 model at that action) and the normalised reward the run's model pays for the step's real
 outcome. At gap 0.8 one step toward B stacks A on it. 8 layouts per gap. The counterfactual
-states come from the run's saved replay buffer, or else from 5,000 steps of its policy. Usage::
+states come from the run's saved replay buffer, or else from 5,000 steps of its policy. Then, on 20
+episodes of the run's deterministic policy: success, how often it holds A, and the mean cosine of
+its motion with the direction from A to B while it carries A. Usage::
 
     python benchmarks/critic_probe.py RUN_DIR
 """
@@ -73,6 +75,16 @@ def main(run_dir: Path) -> None:
                 cells[name].append((float(q), float(r)))
         row = " | ".join(f"{np.mean([c[0] for c in v]):.2f} / {np.mean([c[1] for c in v]):.2f}" for v in cells.values())
         print(f"| {gap} | {row} | {' '.join(f'{x:+.2f}' for x in xs)} |")
+    # and in the run's own episodes (20, random layouts and goals, deterministic policy)
+    data = pilot_play(run.env, 2000, seed=7, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=lambda o: agent.act(o, deterministic=True))
+    n = len(data)
+    rows, goal = np.arange(n), data.goal[:n].astype(np.int64)
+    a, b = data.objects[rows, goal[:, 0]], data.objects[rows, goal[:, 1]]
+    carrying = (a[:, 5] > 0.5) & (a[:, 2] < 0.5)  # A held and not on a box
+    to_b, move = b[:, :2] - a[:, :2], data.action[:n, :2]
+    cosine = (move * to_b).sum(1) / (np.linalg.norm(move, axis=1) * np.linalg.norm(to_b, axis=1) + 1e-9)
+    print(f"own episodes: success {(data.reward[:n].reshape(-1, 100) > 0).any(1).mean():.2f}, holds A in {(a[:, 5] > 0.5).mean():.2f} of steps, "
+          f"mean cosine of the cursor's motion with B - A while carrying A: {cosine[carrying].mean():+.2f}")
 
 
 if __name__ == "__main__":
