@@ -242,7 +242,7 @@ def test_sac_runs_on_magnetic_blocks_observations():
     env, buf = collect("coil/MagneticBlocks-v0", 200)
     agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16), SMALL, seed=0)
     info = agent.update(buf.sample(16, np.random.default_rng(0)))
-    assert all(torch.isfinite(torch.as_tensor(v)) for v in info.values())
+    assert all(torch.isfinite(torch.as_tensor(v)).all() for v in info.values())  # td_error is per row
     assert agent.act(env.reset(seed=0)[0]).shape == (4,)
 
 
