@@ -1,7 +1,8 @@
 """Diagnostic: where a Stacking Box COIL-Forward run's learned reward goes on its own replay data.
 
 Reads a run directory with a saved replay buffer (``--train-save-buffer true``; the campaigns
-save theirs), draws 20,000 of its last 30,000 transitions, and prints per kind of event (A
+save theirs; without one, 5,000 steps of the run's own policy stand in), draws 20,000 of its last
+30,000 transitions, and prints per kind of event (A
 stacked, A falls, grab A, release A, holding A still or moving, A free and moving, A at rest): the
 share of transitions, the mean normalised reward and its share of all reward, and two parts of
 it: the forward model's factual error ||o_A' - f(s, a)||^2 and the prediction difference
@@ -21,18 +22,23 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coil.rewards import _repeat_obs, counterfactual_objects, gather_object, prediction_error
+from coil.rewards import _repeat_obs, counterfactual_objects, gather_object, pilot_play, prediction_error
 from coil.trainer import BUFFER, CHECKPOINT, Run, load_checkpoint, read_config
 
 
 def main(run_dir: Path, buffer_overrides: dict) -> None:
     run = Run(read_config(run_dir))
     run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
-    run.load_buffer_state(torch.load(run_dir / BUFFER, weights_only=True))
+    if (run_dir / BUFFER).exists():
+        run.load_buffer_state(torch.load(run_dir / BUFFER, weights_only=True))
+    else:  # no saved buffer: 5,000 steps of the run's own (stochastic) policy stand in for its replay data
+        run.buffer = run.reward.buffer = pilot_play(
+            run.env, 5000, seed=1, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=run.agent.act, buffer_config=run.config.buffer
+        )
     run.buffer.config = dataclasses.replace(run.buffer.config, **buffer_overrides)
     model = run.reward.model
     n = len(run.buffer)
-    idx = np.random.default_rng(0).integers(max(0, n - 30_000), n, 20_000)
+    idx = np.random.default_rng(0).integers(max(0, n - 30_000), n, min(20_000, n))
     b = run.buffer._batch(idx, run.buffer.goal[idx].astype(np.int64))
     scale = float(run.reward.scale.mean_square.sqrt())
     k = run.config.reward.counterfactuals
@@ -60,6 +66,10 @@ def main(run_dir: Path, buffer_overrides: dict) -> None:
         "A free, moving": ~held & ~held2 & level & (moved > 0.01),
         "A free, at rest": ~held & ~held2 & level & (moved <= 0.01),
     }
+    carrying = held & held2 & level & (moved >= 0.05)
+    wall = (run.env.unwrapped.arena_half - run.env.unwrapped.half) - np.abs(a2[:, :2]).max(1)  # A's distance to the nearest wall
+    events["  of which A at a wall"] = carrying & (wall < 0.02)
+    events["  of which A off the walls"] = carrying & (wall >= 0.02)
     print(f"{run_dir}: step {run.step}, {len(idx)} transitions, normalised by {scale:.4g}")
     print("| event | share of transitions | mean reward | share of reward | factual error | prediction difference |")
     print("|---|---|---|---|---|---|")
