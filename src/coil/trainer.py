@@ -292,8 +292,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
             run.update_credit += c.sac.updates_per_step
             while run.update_credit >= 1.0:
                 if c.buffer.priority > 0:
+                    # the reward's model learns from the data as it is (a uniform batch), the critics by priority
+                    info_m = reward.update(buffer.sample(c.sac.batch_size, run.rng, run.relabel))
                     batch, rows, weights = buffer.sample_prioritized(c.sac.batch_size, run.rng, run.relabel)
-                    info_m = reward.update(batch)
                     info_u = {**agent.update(batch, reward, weights=weights), **info_m}
                     buffer.update_priorities(rows, info_u["td_error"])
                 elif c.sac.n_step == 1:
