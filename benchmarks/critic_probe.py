@@ -25,7 +25,7 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import Batch
 from coil.rewards import pilot_play
-from coil.trainer import BUFFER, CHECKPOINT, Run, load_checkpoint, read_config
+from coil.trainer import BUFFER, load_run
 
 ACTIONS = {"toward": [1.0, 0.0, 1.0], "still": [0.0, 0.0, 1.0], "away": [-1.0, 0.0, 1.0], "sideways": [0.0, 1.0, 1.0]}
 GAPS = (0.8, 1.0, 1.3, 1.8, 2.5)
@@ -36,8 +36,7 @@ def tensors(x) -> torch.Tensor:
 
 
 def main(run_dir: Path) -> None:
-    run = Run(read_config(run_dir))
-    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    run = load_run(run_dir)
     agent, reward = run.agent, run.reward
     if (run_dir / BUFFER).exists():
         run.load_buffer_state(torch.load(run_dir / BUFFER, weights_only=True))

@@ -22,13 +22,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coil.rewards import _repeat_obs, counterfactual_objects, gather_object, pilot_play, prediction_error
-from coil.trainer import BUFFER, CHECKPOINT, Run, load_checkpoint, read_config
+from coil.rewards import counterfactual_outputs, gather_object, pilot_play, prediction_error
+from coil.trainer import BUFFER, load_run
 
 
 def main(run_dir: Path, buffer_overrides: dict) -> None:
-    run = Run(read_config(run_dir))
-    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    run = load_run(run_dir)
     if (run_dir / BUFFER).exists():
         run.load_buffer_state(torch.load(run_dir / BUFFER, weights_only=True))
     else:  # no saved buffer: 5,000 steps of the run's own (stochastic) policy stand in for its replay data
@@ -46,8 +45,7 @@ def main(run_dir: Path, buffer_overrides: dict) -> None:
         r = run.reward.raw(b).numpy() / scale
         pred = model(b.obs, b.action)
         factual = prediction_error(gather_object(b.next_objects, b.goal[:, 0]), pred).numpy() / scale
-        obs_cf = _repeat_obs(b.obs, counterfactual_objects(run.buffer, b.objects, b.goal, k, np.random.default_rng(1), b.next_objects))
-        pred_cf = model(obs_cf, b.action.repeat_interleave(k, 0)).view(len(idx), k, -1)
+        pred_cf = counterfactual_outputs(model, run.buffer, b.obs, b.action, k, np.random.default_rng(1), b.next_objects)
         difference = ((pred.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1).numpy() / scale
     o, o2, g = b.objects.numpy(), b.next_objects.numpy(), b.goal.numpy()
     rows = np.arange(len(idx))

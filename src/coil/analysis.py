@@ -51,11 +51,9 @@ def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000, oracle_sa
     ``oracle_samples`` K > 0 each row also gets ``mean_oracle``: the simulator's exact
     counterfactual reward over K states of B, per label (unnormalised, like the learned one)."""
     from coil.rewards import pilot_play
-    from coil.trainer import CHECKPOINT, Run, load_checkpoint, read_config
+    from coil.trainer import load_run
 
-    run_dir = Path(run_dir)
-    run = Run(read_config(run_dir))
-    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    run = load_run(run_dir)
     env = run.eval_env
     names = getattr(env.unwrapped, "LABELS", None)
     if not names:

@@ -151,6 +151,14 @@ def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
     )
 
 
+def counterfactual_outputs(net: nn.Module, buffer: ReplayBuffer, obs: Obs, action: torch.Tensor, k: int, rng, next_objects: torch.Tensor | None = None) -> torch.Tensor:
+    """``net(s~, a)`` for K counterfactual states s~ of each row (B drawn by ``buffer``'s
+    intervention, see :func:`counterfactual_objects`): the forward model's or the successor
+    features' outputs, (B, K, d)."""
+    obs_cf = _repeat_obs(obs, counterfactual_objects(buffer, obs.objects, obs.goal, k, rng, next_objects))
+    return net(obs_cf, action.repeat_interleave(k, 0)).view(len(action), k, -1)
+
+
 def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.Generator) -> np.ndarray:
     """K states for B, for the oracle, drawn as the learned rewards draw them
     (:meth:`ReplayBuffer.counterfactual`), or from the current observation's objects while the
@@ -334,9 +342,7 @@ class ForwardReward(RewardModule):
         return self.counterfactual and self.config.forward_target == "predicted"
 
     def _counterfactual_predictions(self, obs: Obs, action: torch.Tensor, next_objects) -> torch.Tensor:
-        k = self.config.counterfactuals
-        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, obs.objects, obs.goal, k, self.rng, next_objects))
-        return self.model(obs_cf, action.repeat_interleave(k, 0)).view(len(action), k, -1)  # (B, K, D)
+        return counterfactual_outputs(self.model, self.buffer, obs, action, self.config.counterfactuals, self.rng, next_objects)  # (B, K, D)
 
     def raw_state_action(self, obs, action, next_objects=None):
         if not self.of_state_action:
@@ -392,11 +398,8 @@ class SuccessorReward(RewardModule):
     def raw_state_action(self, obs, action, next_objects=None):
         if not self.counterfactual:
             return super().raw_state_action(obs, action, next_objects)
-        psi = self.psi(obs, action)  # (B, d)
-        k = self.config.counterfactuals
-        obs_cf = _repeat_obs(obs, counterfactual_objects(self.buffer, obs.objects, obs.goal, k, self.rng, next_objects))
-        psi_cf = self.psi(obs_cf, action.repeat_interleave(k, 0)).view(len(psi), k, -1)  # (B, K, d)
-        return coil_sf_reward(psi, psi_cf)
+        psi_cf = counterfactual_outputs(self.psi, self.buffer, obs, action, self.config.counterfactuals, self.rng, next_objects)  # (B, K, d)
+        return coil_sf_reward(self.psi(obs, action), psi_cf)
 
     def raw(self, batch):
         if self.counterfactual:

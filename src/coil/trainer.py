@@ -197,6 +197,15 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     return agent, config, int(state["step"])
 
 
+def load_run(run_dir: Path) -> Run:
+    """A run directory's whole run (networks, reward model, normaliser, step) at its checkpoint,
+    for analyses; its replay buffer is not loaded (see :meth:`Run.load_buffer_state`)."""
+    run_dir = Path(run_dir)
+    run = Run(read_config(run_dir))
+    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    return run
+
+
 def init_from(run: Run, source: Path) -> None:
     """Load the agent and the reward's model of a pre-trained run into a new one (fine-tuning)."""
     state = load_checkpoint(source / CHECKPOINT)

@@ -358,13 +358,14 @@ class StackingBoxEnv(ObjectEnv):
         offset (so where it is tells where the cursor holds it) and both report the velocity of
         the motion that happened."""
         lim = ARENA_HALF - self.half
-        xy, vel = list(self._agent_xy), list(self._agent_vel)
+        xy, vel, stopped = list(self._agent_xy), list(self._agent_vel), False
         for k in range(2):
             low, high = -lim - self._held_offset[k], lim - self._held_offset[k]
             if not low <= xy[k] <= high:
                 xy[k] = min(high, max(low, xy[k]))
                 vel[k] = (xy[k] - before[k]) / DT
-        if (xy, vel) != (list(self._agent_xy), list(self._agent_vel)):
+                stopped = True
+        if stopped:
             self._agent_xy, self._agent_vel = tuple(xy), tuple(vel)
             self._agent.transform = (self._agent_xy, 0.0)
             self._agent.linearVelocity = self._agent_vel
