@@ -149,6 +149,30 @@ def test_predicted_forward_target_leaves_out_the_models_own_error(data):
     assert rewards["observed"].mean() > 1e-3
 
 
+def test_reward_columns_compare_only_the_named_columns_of_a(data):
+    """With ``columns='x,y'`` Forward-Curiosity is the same model's squared error over x and y
+    alone, and the successor features' cumulant (their output) has one entry per named column."""
+    env, buf = data
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
+    batch = buf.sample(256, np.random.default_rng(4))
+    rewards = {}
+    for columns in ("all", "x,y"):
+        torch.manual_seed(6)
+        reward = make_reward("forward-curiosity", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(normalize=False, columns=columns))
+        rewards[columns] = reward(batch)
+    with torch.no_grad():
+        error = (gather_object(batch.next_objects, batch.goal[:, 0]) - reward.model(batch.obs, batch.action)) ** 2  # (B, D), x and y first
+    torch.testing.assert_close(rewards["x,y"], error[:, :2].sum(-1))
+    torch.testing.assert_close(rewards["all"], error.sum(-1))
+    sf = make_reward("coil-sf", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(columns="x,y,z,held"))
+    assert sf.psi(batch.obs, batch.action).shape == (256, 4)
+    assert sf(batch).shape == (256,)
+    with pytest.raises(ValueError, match="'angle'"):
+        make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(columns="x,angle"))
+    with pytest.raises(ValueError, match="columns"):
+        RewardConfig(columns="x,x")
+
+
 def test_unknown_method_is_rejected(data):
     env, buf = data
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
@@ -174,6 +198,8 @@ def test_oracle_is_positive_when_a_rests_on_b_and_exactly_zero_when_they_are_apa
     state = env.get_state()
     next_obs = env.step(idle)[0]
     assert oracle_reward(scratch, state, idle, next_obs, 0, 1, elsewhere) >= 1.0  # A falls a level
+    z = env.object_columns.index("z")  # over the level alone: exactly (1 - 0)^2 for every counterfactual
+    assert oracle_reward(scratch, state, idle, next_obs, 0, 1, elsewhere, columns=[z]) == 1.0
     # the goal (0, 2): box 2 is nowhere near A, so moving it changes nothing for A, exactly
     state = env.get_state()
     next_obs = env.step(idle)[0]

@@ -60,7 +60,8 @@ def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000, oracle_sa
         raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/StackingBox-v0, coil/MagneticBlocks-v0)")
     steps = episodes * env.spec.max_episode_steps
     data = pilot_play(
-        env, steps, seed=seed, pilot_fraction=1.0, noise=0.0, oracle_samples=oracle_samples, policy=run.agent.act, buffer_config=run.config.buffer
+        env, steps, seed=seed, pilot_fraction=1.0, noise=0.0, oracle_samples=oracle_samples, policy=run.agent.act,
+        buffer_config=run.config.buffer, oracle_columns=run.reward.columns,
     )  # counterfactual states of B drawn as the run draws them
     if hasattr(run.reward, "buffer"):
         run.reward.buffer = data  # the run's replay buffer is not in its checkpoint

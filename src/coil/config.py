@@ -216,6 +216,13 @@ class RewardConfig:
         "COIL-SF's eq. 5: only the change the model attributes to B)",
         choices=("observed", "predicted"),
     )
+    columns: str = param(
+        "all",
+        "the columns of A's state the rewards compare, comma-separated env column names (e.g. 'x,y,z,held'), or "
+        "'all' (o_A, as the paper writes it): COIL-Forward's and the curiosity baselines' distances, the successor "
+        "features' cumulant phi(o_A) and the oracle's distance. Velocities in world units per second are ten times "
+        "a step's displacement, so on 'all' a grab's velocity jump outweighs everything but a stacking",
+    )
     lr: float = param(3e-4, "learning rate of the reward's model (forward model, successor features, RND)", 1e-7, 1.0)
     sf_gamma: float = param(0.9, "discount of the successor features (eq. 4)", 0.0, 0.9999)
     tau: float = param(0.005, "Polyak rate of the successor features' target network", 0.0, 1.0)
@@ -224,6 +231,14 @@ class RewardConfig:
 
     def __post_init__(self):
         validate(self)
+        names = self.column_names
+        if names is not None and (not all(names) or len(set(names)) != len(names)):
+            raise ValueError(f"RewardConfig.columns must be 'all' or distinct comma-separated column names, got {self.columns!r}")
+
+    @property
+    def column_names(self) -> tuple[str, ...] | None:
+        """The names in ``columns`` (None for 'all')."""
+        return None if self.columns == "all" else tuple(name.strip() for name in self.columns.split(","))
 
 
 @dataclass(frozen=True)

@@ -171,23 +171,27 @@ def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.
     return buffer.counterfactual(o[b : b + 1], k, rng, o_a=o[a : a + 1])[0].cpu().numpy()
 
 
-def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False) -> float:
+def oracle_reward(
+    scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False, columns: list[int] | None = None
+) -> float:
     """The simulator's counterfactual reward (the ground truth the learned rewards estimate):
     from snapshot ``state``, put B at each of the K object rows ``o_b_cf`` (K, D), step a scratch
-    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2. A B held
-    before or after the step is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held``
-    moves it): its reward is 0."""
-    columns = object_columns(scratch_env)
-    held_next = "held" in columns and next_obs["objects"][b][columns.index("held")] > 0.5
+    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2 (over
+    the object ``columns`` only, where given: see :func:`reward_columns`). A B held before or
+    after the step is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held`` moves
+    it): its reward is 0."""
+    names = object_columns(scratch_env)
+    held_next = "held" in names and next_obs["objects"][b][names.index("held")] > 0.5
     if (state.get("held") == b or held_next) and not move_held:
         return 0.0
     env = scratch_env.unwrapped
-    o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)
+    keep = slice(None) if columns is None else list(columns)
+    o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)[keep]
     total = 0.0
     for row in o_b_cf:
         env.set_state(env.intervene(state, b, row))
         obs_cf = env.step(action)[0]
-        total += float(((o_a_next - obs_cf["objects"][a]) ** 2).sum())
+        total += float(((o_a_next - obs_cf["objects"][a][keep]) ** 2).sum())
     return total / len(o_b_cf)
 
 
@@ -200,6 +204,7 @@ def pilot_play(
     oracle_samples: int = 4,
     policy: Callable[[dict], np.ndarray] | None = None,
     buffer_config: BufferConfig | None = None,
+    oracle_columns: list[int] | None = None,
 ) -> ReplayBuffer:
     """Transitions in which the goal interaction happens: each episode is played either by the env's
     scripted pilot with Gaussian action noise (probability ``pilot_fraction``; the first always is)
@@ -214,7 +219,8 @@ def pilot_play(
     state after the step in the order of ``env.unwrapped.LABELS``. ``buffer_config`` (its capacity
     replaced by ``steps``) sets how counterfactual states of B are drawn, for the oracle here and
     for rewards later computed on the returned buffer (a run's own, in ``coil analyze``). The data
-    the tutorials and the reward tests judge learned rewards on."""
+    the tutorials and the reward tests judge learned rewards on. ``oracle_columns`` are the object
+    columns the oracle compares (a run's ``reward.columns``; None: all)."""
     extras = {"onset": ((), np.bool_), "held_a": ((), np.bool_)}
     labels = getattr(env.unwrapped, "LABELS", None)
     if labels:
@@ -242,7 +248,7 @@ def pilot_play(
             row["labels"] = [next_info["labels"][name] for name in labels]
         if oracle_samples:
             cf = counterfactual_rows(buffer, obs, oracle_samples, rng)
-            row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf, config.move_held)
+            row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf, config.move_held, oracle_columns)
         buffer.add(obs, action, reward, next_obs, terminated, row)
         obs, info = next_obs, next_info
         if terminated or truncated:
@@ -265,14 +271,32 @@ def pilot_policy(env) -> Callable[[Obs], torch.Tensor]:
     return policy
 
 
-class RewardModule(nn.Module):
-    """Base: the normalisation, an optimiser for the module's own model, the two entry points."""
+def reward_columns(config: RewardConfig, names: tuple[str, ...]) -> list[int] | None:
+    """The indices of ``RewardConfig.columns`` among an env's object column ``names`` (None for
+    'all'); an unknown name, or names asked of an env that has none, raises ``ValueError``."""
+    wanted = config.column_names
+    if wanted is None:
+        return None
+    unknown = [name for name in wanted if name not in names]
+    if unknown:
+        raise ValueError(f"RewardConfig.columns names {unknown}, which this env's objects do not have; its columns: {list(names)}")
+    return [names.index(name) for name in wanted]
 
-    def __init__(self, config: RewardConfig):
+
+class RewardModule(nn.Module):
+    """Base: the normalisation, an optimiser for the module's own model, the two entry points.
+    ``columns`` (from :func:`reward_columns`) are the columns of A's state the reward compares."""
+
+    def __init__(self, config: RewardConfig, columns: list[int] | None = None):
         super().__init__()
         self.config = config
+        self.columns = columns
         self.scale = RunningScale(config.norm_momentum)
         self.optimizer = None  # set by modules that learn a model
+
+    def select(self, x: torch.Tensor) -> torch.Tensor:
+        """The reward's columns of object states ``x`` (..., D) -> (..., C)."""
+        return x if self.columns is None else x[..., self.columns]
 
     def _make_optimizer(self) -> None:
         params = [p for p in self.parameters() if p.requires_grad]
@@ -326,8 +350,8 @@ class ForwardReward(RewardModule):
 
     ``counterfactual=True``: COIL-Forward; ``False``: Forward-Curiosity."""
 
-    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, net: NetConfig, config: RewardConfig, counterfactual: bool, rng):
-        super().__init__(config)
+    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, net: NetConfig, config: RewardConfig, counterfactual: bool, rng, columns=None):
+        super().__init__(config, columns)
         n, d, da = dims
         self.model = ForwardModel(make_encoder("set", dims, action_dim, net), action_dim, d, net)
         self.buffer, self.counterfactual, self.rng = buffer, counterfactual, rng
@@ -347,15 +371,16 @@ class ForwardReward(RewardModule):
     def raw_state_action(self, obs, action, next_objects=None):
         if not self.of_state_action:
             return super().raw_state_action(obs, action, next_objects)
-        return coil_forward_reward(self.model(obs, action), self._counterfactual_predictions(obs, action, next_objects))
+        pred, pred_cf = self.model(obs, action), self._counterfactual_predictions(obs, action, next_objects)
+        return coil_forward_reward(self.select(pred), self.select(pred_cf))
 
     def raw(self, batch):
-        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
+        o_a_next = self.select(gather_object(batch.next_objects, batch.goal[:, 0]))  # (B, C)
         if not self.counterfactual:
-            return prediction_error(o_a_next, self.model(batch.obs, batch.action))
+            return prediction_error(o_a_next, self.select(self.model(batch.obs, batch.action)))
         if self.of_state_action:
             return self.raw_state_action(batch.obs, batch.action, batch.next_objects)
-        return coil_forward_reward(o_a_next, self._counterfactual_predictions(batch.obs, batch.action, batch.next_objects))
+        return coil_forward_reward(o_a_next, self.select(self._counterfactual_predictions(batch.obs, batch.action, batch.next_objects)))
 
 
 class SuccessorReward(RewardModule):
@@ -363,12 +388,14 @@ class SuccessorReward(RewardModule):
     reward from them: ``counterfactual=True``: COIL-SF (eq. 5) on Psi_A(s, a);
     ``False``: SID on state features Psi_A(s), ||Psi(s') - Psi(s)||^2."""
 
-    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, policy: Callable[[Obs], torch.Tensor], net: NetConfig, config: RewardConfig, counterfactual: bool, rng):
-        super().__init__(config)
+    def __init__(
+        self, dims, action_dim: int, buffer: ReplayBuffer, policy: Callable[[Obs], torch.Tensor], net: NetConfig, config: RewardConfig, counterfactual: bool, rng, columns=None
+    ):
+        super().__init__(config, columns)
         n, d, da = dims
         self.uses_action = counterfactual
         a = action_dim if counterfactual else 0
-        self.psi = SuccessorFeatures(make_encoder("set", dims, a, net), a, d, net)
+        self.psi = SuccessorFeatures(make_encoder("set", dims, a, net), a, d if columns is None else len(columns), net)
         self.psi_target = copy.deepcopy(self.psi).requires_grad_(False)
         self.buffer, self.policy, self.counterfactual, self.rng = buffer, policy, counterfactual, rng
         self._make_optimizer()
@@ -377,7 +404,7 @@ class SuccessorReward(RewardModule):
         return batch_action if self.uses_action else batch_action[:, :0]
 
     def loss(self, batch):
-        phi = gather_object(batch.objects, batch.goal[:, 0])  # (B, D): the cumulant phi(o_A) = o_A
+        phi = self.select(gather_object(batch.objects, batch.goal[:, 0]))  # (B, C): the cumulant phi(o_A) = o_A (its columns)
         with torch.no_grad():
             next_obs = batch.next_obs
             a_next = self._action(self.policy(next_obs))  # a' ~ pi(. | s', g)
@@ -419,14 +446,15 @@ class Oracle(RewardModule):
 class RND(RewardModule):
     """Random network distillation on o_A': a fixed random network and a predictor of it."""
 
-    def __init__(self, object_dim: int, net: NetConfig, config: RewardConfig):
-        super().__init__(config)
+    def __init__(self, object_dim: int, net: NetConfig, config: RewardConfig, columns=None):
+        super().__init__(config, columns)
+        object_dim = object_dim if columns is None else len(columns)
         self.target = mlp(object_dim, net.hidden, net.hidden, net.mlp_layers).requires_grad_(False)
         self.predictor = mlp(object_dim, net.hidden, net.hidden, net.mlp_layers)
         self._make_optimizer()
 
     def _errors(self, batch):
-        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
+        o_a_next = self.select(gather_object(batch.next_objects, batch.goal[:, 0]))  # (B, C)
         return prediction_error(self.target(o_a_next), self.predictor(o_a_next))
 
     def loss(self, batch):
@@ -439,15 +467,16 @@ class RND(RewardModule):
 def make_reward(method: str, dims, action_dim: int, buffer: ReplayBuffer, policy, net: NetConfig, config: RewardConfig, seed: int = 0) -> RewardModule:
     """The reward module of ``method`` (one of ``METHODS``) for observations of (N, D, Da) = dims."""
     rng = np.random.default_rng(seed + 1)
+    columns = reward_columns(config, buffer.object_columns if buffer is not None else ())
     if method in ("sparse-gt", "extrinsic"):
         # Sparse-GT is the paper's name for the env reward on coil's envs; it is not normalised
         return Extrinsic(dataclasses.replace(config, normalize=False))
     if method in ("coil-forward", "forward-curiosity"):
-        return ForwardReward(dims, action_dim, buffer, net, config, counterfactual=method == "coil-forward", rng=rng)
+        return ForwardReward(dims, action_dim, buffer, net, config, counterfactual=method == "coil-forward", rng=rng, columns=columns)
     if method in ("coil-sf", "sid"):
-        return SuccessorReward(dims, action_dim, buffer, policy, net, config, counterfactual=method == "coil-sf", rng=rng)
+        return SuccessorReward(dims, action_dim, buffer, policy, net, config, counterfactual=method == "coil-sf", rng=rng, columns=columns)
     if method == "rnd":
-        return RND(dims[1], net, config)
+        return RND(dims[1], net, config, columns)
     if method == "oracle":
-        return Oracle(config)
+        return Oracle(config, columns)  # the columns its stored reward was computed on
     raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")

@@ -287,7 +287,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if run.oracle:
             rows = counterfactual_rows(buffer, obs, c.reward.counterfactuals, run.rng)  # (K, D)
             a_idx, b_idx = (int(g) for g in obs["goal"])
-            extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows, c.buffer.move_held)}
+            extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows, c.buffer.move_held, run.reward.columns)}
         buffer.add(obs, action, r, next_obs, terminated, extras)
         if terminated or truncated:
             obs, noise = env.reset()[0], None  # a new goal (and noise sequence) every episode
