@@ -6,13 +6,14 @@ import csv
 import dataclasses
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
 import coil
 from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, read_config, train
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, read_config, reset_near, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -64,6 +65,32 @@ def test_a_run_explores_with_coloured_noise_when_asked(tmp_path):
         train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, noise_color=color)))
         runs[color] = lag1(tmp_path / str(color))
     assert abs(runs[0.0]) < 0.35 and runs[2.0] > 0.6
+
+
+@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "coil/MagneticBlocks-v0"])
+def test_reset_near_puts_a_within_the_distance_of_b_and_keeps_the_rest_of_the_draw(env_id):
+    env = gym.make(env_id, num_objects=3)
+    env.reset(seed=0)
+    rng, far = np.random.default_rng(0), 0
+    for _ in range(30):
+        obs = reset_near(env, rng, 1.2)
+        a, b = obs["goal"]
+        assert np.linalg.norm(obs["objects"][a, :2] - obs["objects"][b, :2]) <= 1.2 + 1e-5
+        plain = env.reset()[0]
+        a, b = plain["goal"]
+        far += np.linalg.norm(plain["objects"][a, :2] - plain["objects"][b, :2]) > 1.2
+    assert far > 10  # a plain reset usually puts them further apart
+
+
+def test_start_near_applies_to_training_episodes_only_where_the_env_has_layouts(tmp_path):
+    config = tiny(tmp_path / "near", steps=300, save_buffer=True, start_near=1.0, start_near_distance=1.2)
+    train(config)
+    arrays = torch.load(tmp_path / "near" / BUFFER, weights_only=True)["arrays"]
+    for start in (100, 200):  # the first steps of the 2nd and 3rd episodes
+        objects, goal = arrays["objects"][start].numpy(), arrays["goal"][start].numpy()
+        assert np.linalg.norm(objects[goal[0], :2] - objects[goal[1], :2]) <= 1.2 + 1e-5
+    with pytest.raises(ValueError, match="start_near"):
+        train(RunConfig(train=TrainConfig(env_id="Pendulum-v1", method="extrinsic", num_objects=None, steps=10, start_near=0.5, out=str(tmp_path / "p"))))
 
 
 def test_resume_continues_where_the_run_stopped(tmp_path):

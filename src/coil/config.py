@@ -253,6 +253,15 @@ class TrainConfig:
     seed: int = param(0, "seed of the env, the networks and the sampling", 0, 2**31 - 1, integer=True)
     eval_every: int = param(2_500, "environment steps between evaluations (and checkpoints)", 1, 10**9, integer=True)
     eval_episodes: int = param(50, "episodes per evaluation, deterministic policy, random goals", 1, 10**6, integer=True)
+    start_near: float = param(
+        0.0,
+        "fraction of training episodes (never evaluation ones) that start with A placed at most start_near_distance "
+        "from B, elsewhere as drawn: a start-state curriculum (Florensa et al. 2017) for the rare carry onto B; it "
+        "uses the goal's identity, not a reward (coil envs)",
+        0.0,
+        1.0,
+    )
+    start_near_distance: float = param(1.5, "largest distance (world units, centre to centre) of A from B in those episodes", 0.0, 100.0)
     save_buffer: bool = param(
         False, "also save the replay buffer (DIR/buffer.pt, large) with every checkpoint, so a resume continues exactly", choices=(True, False)
     )

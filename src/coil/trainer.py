@@ -90,6 +90,8 @@ class Run:
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
         if c.buffer.priority > 0 and c.sac.n_step > 1:
             raise ValueError("BufferConfig.priority (prioritised replay) works with 1-step returns only (SACConfig.n_step=1)")
+        if c.train.start_near > 0 and not hasattr(self.env.unwrapped, "layout_from_obs"):
+            raise ValueError(f"TrainConfig.start_near needs an env with reset layouts (coil's envs); {c.train.env_id!r} has none")
         if c.sac.model_reward and not self.reward.of_state_action:
             raise ValueError(
                 f"SACConfig.model_reward needs a reward that is a function of (s, a); {c.train.method!r} is not "
@@ -227,6 +229,24 @@ def read_metrics(run_dir: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
 
 
+def reset_near(env, rng: np.random.Generator, distance: float, tries: int = 20) -> dict:
+    """Reset ``env`` (a coil env) with a new goal (A, B) and layout, then move A to a random point
+    at most ``distance`` from B (centre to centre) where the env's layout rules allow it (the
+    first of ``tries`` draws that does; else the plain layout). Returns the first observation."""
+    obs, _ = env.reset()
+    layout = env.unwrapped.layout_from_obs(obs)
+    a, b = (int(g) for g in obs["goal"])
+    for _ in range(tries):
+        angle, r = rng.uniform(0.0, 2.0 * np.pi), distance * np.sqrt(rng.uniform())  # uniform over the disc
+        objects = layout["objects"].copy()
+        objects[a, :2] = objects[b, :2] + r * np.array([np.cos(angle), np.sin(angle)])
+        try:
+            return env.reset(options={"goal": (a, b), "layout": {"objects": objects, "agent": layout["agent"]}})[0]
+        except ValueError:  # overlapping another object or out of the arena: draw again
+            continue
+    return obs
+
+
 def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
@@ -289,8 +309,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
             a_idx, b_idx = (int(g) for g in obs["goal"])
             extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows, c.buffer.move_held, run.reward.columns)}
         buffer.add(obs, action, r, next_obs, terminated, extras)
-        if terminated or truncated:
-            obs, noise = env.reset()[0], None  # a new goal (and noise sequence) every episode
+        if terminated or truncated:  # a new goal (and noise sequence) every episode
+            near = c.train.start_near > 0 and run.rng.random() < c.train.start_near
+            obs, noise = (reset_near(env, run.rng, c.train.start_near_distance) if near else env.reset()[0]), None
         else:
             obs = next_obs
         run.step += 1
