@@ -43,9 +43,9 @@ def main(run_dir: Path, buffer_overrides: dict) -> None:
     k = run.config.reward.counterfactuals
     with torch.no_grad():
         r = run.reward.raw(b).numpy() / scale
-        pred = model(b.obs, b.action)
-        factual = prediction_error(gather_object(b.next_objects, b.goal[:, 0]), pred).numpy() / scale
-        pred_cf = counterfactual_outputs(model, run.buffer, b.obs, b.action, k, np.random.default_rng(1), b.next_objects)
+        pred = run.reward.select(model(b.obs, b.action))  # over the columns the run's reward compares
+        factual = prediction_error(run.reward.select(gather_object(b.next_objects, b.goal[:, 0])), pred).numpy() / scale
+        pred_cf = run.reward.select(counterfactual_outputs(model, run.buffer, b.obs, b.action, k, np.random.default_rng(1), b.next_objects))
         difference = ((pred.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1).numpy() / scale
     o, o2, g = b.objects.numpy(), b.next_objects.numpy(), b.goal.numpy()
     rows = np.arange(len(idx))
