@@ -220,8 +220,9 @@ class RewardConfig:
         "all",
         "the columns of A's state the rewards compare, comma-separated env column names (e.g. 'x,y,z,held'), or "
         "'all' (o_A, as the paper writes it): COIL-Forward's and the curiosity baselines' distances, the successor "
-        "features' cumulant phi(o_A) and the oracle's distance. Velocities in world units per second are ten times "
-        "a step's displacement, so on 'all' a grab's velocity jump outweighs everything but a stacking",
+        "features' cumulant phi(o_A) and the oracle's distance. Velocities are in world units per second, ten times "
+        "a step's displacement: in Stacking Box a grab's velocity jump was most of what a learned forward model paid "
+        "at grabs",
     )
     lr: float = param(3e-4, "learning rate of the reward's model (forward model, successor features, RND)", 1e-7, 1.0)
     sf_gamma: float = param(0.9, "discount of the successor features (eq. 4)", 0.0, 0.9999)
