@@ -13,7 +13,7 @@ import torch
 
 import coil
 from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, read_config, reset_near, train
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, near_distance, read_config, reset_near, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -91,6 +91,18 @@ def test_start_near_applies_to_training_episodes_only_where_the_env_has_layouts(
         assert np.linalg.norm(objects[goal[0], :2] - objects[goal[1], :2]) <= 1.2 + 1e-5
     with pytest.raises(ValueError, match="start_near"):
         train(RunConfig(train=TrainConfig(env_id="Pendulum-v1", method="extrinsic", num_objects=None, steps=10, start_near=0.5, out=str(tmp_path / "p"))))
+
+
+def test_start_near_grow_widens_the_near_starts_to_the_whole_arena():
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    corners = np.linalg.norm(np.array([3.0, 3.0]) - np.array([-3.0, -3.0]))  # the arena is [-3, 3]^2
+    config = TrainConfig(start_near=1.0, start_near_distance=1.0, start_near_grow=1000)
+    assert near_distance(config, env, 0) == pytest.approx(1.0)
+    assert near_distance(config, env, 500) == pytest.approx(1.0 + 0.5 * (corners - 1.0))
+    assert near_distance(config, env, 1000) == pytest.approx(corners)
+    assert near_distance(config, env, 10**6) == pytest.approx(corners)
+    fixed = TrainConfig(start_near=1.0, start_near_distance=1.0)
+    assert near_distance(fixed, env, 10**6) == pytest.approx(1.0)
 
 
 def test_resume_continues_where_the_run_stopped(tmp_path):

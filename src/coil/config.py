@@ -263,6 +263,15 @@ class TrainConfig:
         1.0,
     )
     start_near_distance: float = param(1.5, "largest distance (world units, centre to centre) of A from B in those episodes", 0.0, 100.0)
+    start_near_grow: int = param(
+        0,
+        "environment steps over which that largest distance grows linearly from start_near_distance to the arena's "
+        "diagonal, where a near start is an ordinary one: a reverse curriculum on a schedule (it reads no reward or "
+        "success); 0 keeps the distance fixed",
+        0,
+        10**9,
+        integer=True,
+    )
     save_buffer: bool = param(
         False, "also save the replay buffer (DIR/buffer.pt, large) with every checkpoint, so a resume continues exactly", choices=(True, False)
     )

@@ -20,7 +20,7 @@ import torch
 
 import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer, object_columns
-from coil.config import RunConfig
+from coil.config import RunConfig, TrainConfig
 from coil.rewards import counterfactual_rows, make_reward, oracle_reward
 from coil.sac import SAC, colored_noise
 
@@ -247,6 +247,16 @@ def reset_near(env, rng: np.random.Generator, distance: float, tries: int = 20) 
     return obs
 
 
+def near_distance(config: TrainConfig, env, step: int) -> float:
+    """The largest distance of A from B for a near start at ``step``: ``start_near_distance``,
+    grown linearly over ``start_near_grow`` steps to the diagonal of the env's arena."""
+    if config.start_near_grow <= 0:
+        return config.start_near_distance
+    diagonal = 2.0 * np.sqrt(2.0) * env.unwrapped.arena_half
+    grown = min(1.0, step / config.start_near_grow)
+    return float(config.start_near_distance + grown * max(0.0, diagonal - config.start_near_distance))
+
+
 def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
@@ -311,7 +321,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         buffer.add(obs, action, r, next_obs, terminated, extras)
         if terminated or truncated:  # a new goal (and noise sequence) every episode
             near = c.train.start_near > 0 and run.rng.random() < c.train.start_near
-            obs, noise = (reset_near(env, run.rng, c.train.start_near_distance) if near else env.reset()[0]), None
+            obs, noise = (reset_near(env, run.rng, near_distance(c.train, env, run.step)) if near else env.reset()[0]), None
         else:
             obs = next_obs
         run.step += 1
