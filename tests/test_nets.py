@@ -10,7 +10,7 @@ from torch.distributions.transforms import TanhTransform
 
 from coil.config import NetConfig
 from coil.buffer import Obs
-from coil.nets import Actor, FlatEncoder, ForwardModel, OrderedEncoder, SetEncoder, SuccessorFeatures, TwinCritic, squashed_gaussian_log_prob
+from coil.nets import Actor, FlatEncoder, ForwardModel, OrderedEncoder, SetEncoder, SuccessorFeatures, TwinCritic, relative_positions, squashed_gaussian_log_prob
 
 D, DA, ACT = 9, 8, 4
 CFG = NetConfig(hidden=32, heads=4, attention_layers=2, mlp_layers=2)
@@ -164,3 +164,32 @@ def test_ordered_encoder_puts_a_then_b_then_the_others_by_index():
 def test_net_config_is_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
         NetConfig(**kwargs)
+
+
+def test_relative_positions_appends_x_y_minus_the_agents_then_as_then_bs():
+    objects = torch.tensor([[[1.0, 2.0, 7.0], [4.0, -1.0, 8.0], [0.5, 0.5, 9.0]]])  # (1, 3, 3): x, y, something
+    agent = torch.tensor([[1.0, 1.0]])
+    goal = torch.tensor([[1, 2]])  # A is object 1 at (4, -1), B object 2 at (0.5, 0.5)
+    out = relative_positions(objects, agent, goal, to_agent=True, to_goal=True)
+    expected = torch.tensor(
+        [
+            [1.0, 2.0, 7.0, 0.0, 1.0, -3.0, 3.0, 0.5, 1.5],
+            [4.0, -1.0, 8.0, 3.0, -2.0, 0.0, 0.0, 3.5, -1.5],
+            [0.5, 0.5, 9.0, -0.5, -0.5, -3.5, 1.5, 0.0, 0.0],
+        ]
+    )
+    torch.testing.assert_close(out[0], expected)
+    torch.testing.assert_close(relative_positions(objects, agent, goal, to_agent=False, to_goal=False), objects)
+
+
+@pytest.mark.parametrize("encoder", ["attention", "ordered"])
+def test_goal_relative_inputs_fit_out_dim_and_keep_attention_invariant_to_the_others_order(encoder):
+    config = NetConfig(hidden=32, heads=4, goal_relative=True, encoder=encoder)
+    torch.manual_seed(0)
+    net = SetEncoder(D, DA, 0, config) if encoder == "attention" else OrderedEncoder(6, D, DA, 0, config)
+    obs = random_obs(5, 6)
+    with torch.no_grad():
+        expected = net(obs)
+        assert expected.shape[-1] == net.out_dim
+        if encoder == "attention":  # the ordered encoder sorts the others by index, so only the attention is invariant
+            torch.testing.assert_close(net(permute_others(obs, 1)), expected, atol=1e-5, rtol=1e-5)

@@ -70,6 +70,13 @@ class NetConfig:
     egocentric: bool = param(
         True, "also give every object token its x, y relative to the agent's (columns 0-1 of both)", choices=(True, False)
     )
+    goal_relative: bool = param(
+        False,
+        "also give every object token its x, y relative to A's and to B's (columns 0-1): the attention's keys and "
+        "values are computed per token, so without them whether an object lies next to A (where a carried A would "
+        "land on it) is only in the mixed sum the attention returns",
+        choices=(True, False),
+    )
 
     def __post_init__(self):
         validate(self)

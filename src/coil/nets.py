@@ -32,6 +32,19 @@ def mlp(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+def relative_positions(objects: torch.Tensor, agent: torch.Tensor, goal: torch.Tensor, to_agent: bool, to_goal: bool) -> torch.Tensor:
+    """Each object's row with its x, y (columns 0-1) relative to the agent's (``to_agent``) and to
+    A's and B's (``to_goal``) appended: (B, N, D) -> (B, N, D + 2 * (to_agent + 2 * to_goal))."""
+    parts = [objects]
+    if to_agent:
+        parts.append(objects[..., :2] - agent[:, None, :2])
+    if to_goal:
+        rows = torch.arange(objects.shape[0], device=objects.device)
+        for k in (0, 1):  # A, then B
+            parts.append(objects[..., :2] - objects[rows, goal[:, k], None, :2])
+    return torch.cat(parts, dim=-1) if len(parts) > 1 else objects
+
+
 class AttentionBlock(nn.Module):
     """Queries attend over keys/values, then a feed-forward layer; residuals and layer norms."""
 
@@ -74,8 +87,8 @@ class SetEncoder(nn.Module):
     def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
         h = config.hidden
-        self.egocentric = config.egocentric
-        object_dim += 2 if self.egocentric else 0
+        self.egocentric, self.goal_relative = config.egocentric, config.goal_relative
+        object_dim += (2 if self.egocentric else 0) + (4 if self.goal_relative else 0)
         # one layer each: the attention's own projections follow, so a second linear layer here
         # would only be composed with them
         self.embed_object = nn.Sequential(nn.Linear(object_dim, h), nn.ReLU())
@@ -88,8 +101,7 @@ class SetEncoder(nn.Module):
         objects, agent, goal = obs
         b, n, _ = objects.shape
         h = self.role.shape[1]
-        if self.egocentric:
-            objects = torch.cat([objects, objects[..., :2] - agent[:, None, :2]], dim=-1)  # (B, N, D + 2)
+        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative)  # (B, N, D + 2/4/6)
         onehot = F.one_hot(goal, n).to(objects.dtype)  # (B, 2, N): which object is A, which is B
         other = 1.0 - onehot.sum(1, keepdim=True).transpose(1, 2)  # (B, N, 1)
         role = onehot.transpose(1, 2) @ self.role[:2] + other * self.role[2]  # (B, N, H)
@@ -112,14 +124,14 @@ class OrderedEncoder(nn.Module):
 
     def __init__(self, num_objects: int, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
-        self.egocentric = config.egocentric
-        self.out_dim = num_objects * (object_dim + (2 if self.egocentric else 0)) + agent_dim + extra_dim
+        self.egocentric, self.goal_relative = config.egocentric, config.goal_relative
+        extra_columns = (2 if self.egocentric else 0) + (4 if self.goal_relative else 0)
+        self.out_dim = num_objects * (object_dim + extra_columns) + agent_dim + extra_dim
 
     def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         objects, agent, goal = obs
         b, n, _ = objects.shape
-        if self.egocentric:
-            objects = torch.cat([objects, objects[..., :2] - agent[:, None, :2]], dim=-1)  # (B, N, D + 2)
+        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative)
         index = torch.arange(n, device=objects.device).expand(b, n)
         is_goal = (index.unsqueeze(1) == goal.unsqueeze(-1)).any(1)  # (B, N)
         others = (index + n * is_goal).argsort(dim=1)[:, : n - 2]  # (B, N - 2) ascending, A and B last
