@@ -74,7 +74,8 @@ class NetConfig:
         False,
         "also give every object token its x, y relative to A's and to B's (columns 0-1): the attention's keys and "
         "values are computed per token, so without them whether an object lies next to A (where a carried A would "
-        "land on it) is only in the mixed sum the attention returns",
+        "land on it) is only in the mixed sum the attention returns. Measured on Stacking Box (3 objects): no gain, "
+        "neither in the forward model's error at stackings nor in success",
         choices=(True, False),
     )
 
