@@ -29,6 +29,7 @@ import torch
 from coil.nets import ForwardModel, make_encoder
 from coil.rewards import counterfactual_outputs, gather_object
 from coil.trainer import BUFFER, load_run
+from stacking_specificity import stackings  # benchmarks/ is on the path when run as a script
 
 CHANGE_COLUMNS = [0, 1, 2, 5]  # x, y, z, held
 CHANGE_QUANTILE = 0.995
@@ -81,19 +82,14 @@ def main(run_dir: Path, updates: int, variant: str) -> None:
         values = (((target - pred) ** 2).sum(-1).mean(), ((target[:, None] - cf) ** 2).sum(-1).mean(), ((pred[:, None] - cf) ** 2).sum(-1).mean())
         print(f"| {name} | {len(idx)} | " + " | ".join(f"{float(v):.3f}" for v in values) + " |")
 
-    test = stacked[stacked[:, 0] >= split]
-    support = []
-    for t, j in test:
-        after = next_objects[t]
-        below = [k for k in range(n_obj) if k != j and np.abs(after[k, :2] - after[j, :2]).max() < 1e-3 and abs(after[k, 2] - after[j, 2] + 1) < 0.5]
-        support.append(below[0] if below else -1)
-    support = np.array(support, dtype=np.int64)
-    test, support = test[support >= 0], support[support >= 0]
-    third = np.array([next(k for k in range(n_obj) if k not in (j, s)) for j, s in zip(test[:, 1], support)], dtype=np.int64)
+    t, box, support = stackings(buf)
+    held_out = t >= split
+    t, box, support = t[held_out], box[held_out], support[held_out]
+    third = np.array([next(k for k in range(n_obj) if k not in (j, s)) for j, s in zip(box, support)], dtype=np.int64)
     print("| held-out (last 20%) | n | factual error | COIL-Forward (observed) | prediction difference |")
     print("|---|---|---|---|---|")
-    report("stacking, B = the box it landed on", test[:, 0], test[:, 1], support)
-    report("stacking, B = a third box", test[:, 0], test[:, 1], third)
+    report("stacking, B = the box it landed on", t, box, support)
+    report("stacking, B = a third box", t, box, third)
     rest = np.arange(split, n)
     goal = buf.goal[rest].astype(np.int64)
     held, held2 = objects[rest, goal[:, 0], 5] > 0.5, next_objects[rest, goal[:, 0], 5] > 0.5

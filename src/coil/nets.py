@@ -32,6 +32,11 @@ def mlp(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+def relative_width(config: NetConfig) -> int:
+    """How many columns :func:`relative_positions` appends under ``config``."""
+    return (2 if config.egocentric else 0) + (4 if config.goal_relative else 0)
+
+
 def relative_positions(objects: torch.Tensor, agent: torch.Tensor, goal: torch.Tensor, to_agent: bool, to_goal: bool) -> torch.Tensor:
     """Each object's row with its x, y (columns 0-1) relative to the agent's (``to_agent``) and to
     A's and B's (``to_goal``) appended: (B, N, D) -> (B, N, D + 2 * (to_agent + 2 * to_goal))."""
@@ -88,7 +93,7 @@ class SetEncoder(nn.Module):
         super().__init__()
         h = config.hidden
         self.egocentric, self.goal_relative = config.egocentric, config.goal_relative
-        object_dim += (2 if self.egocentric else 0) + (4 if self.goal_relative else 0)
+        object_dim += relative_width(config)
         # one layer each: the attention's own projections follow, so a second linear layer here
         # would only be composed with them
         self.embed_object = nn.Sequential(nn.Linear(object_dim, h), nn.ReLU())
@@ -125,8 +130,7 @@ class OrderedEncoder(nn.Module):
     def __init__(self, num_objects: int, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
         self.egocentric, self.goal_relative = config.egocentric, config.goal_relative
-        extra_columns = (2 if self.egocentric else 0) + (4 if self.goal_relative else 0)
-        self.out_dim = num_objects * (object_dim + extra_columns) + agent_dim + extra_dim
+        self.out_dim = num_objects * (object_dim + relative_width(config)) + agent_dim + extra_dim
 
     def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         objects, agent, goal = obs
