@@ -9,7 +9,8 @@ where the true counterfactual effect is 0) and on the goal's A there. VARIANT pi
 - ``stackings``: a quarter of each batch from the stored stackings, the stacked box as A (an oracle
   selection: it reads the level column as a label);
 - ``change``: a quarter from the 0.5% largest changes of any object's x, y, z, held between s and
-  s', that object as A (a selection by observed change, no label).
+  s', that object as A (a selection by observed change, no label: ``buffer.largest_changes``, the
+  rule of ``--reward-change-batch``).
 
 Prints factual error, COIL-Forward's reward (observed target) and the prediction difference, raw.
 Usage::
@@ -26,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from coil.buffer import largest_changes
 from coil.nets import ForwardModel, make_encoder
 from coil.rewards import counterfactual_outputs, gather_object
 from coil.trainer import BUFFER, load_run
 from stacking_specificity import stackings  # benchmarks/ is on the path when run as a script
 
-CHANGE_COLUMNS = [0, 1, 2, 5]  # x, y, z, held
 CHANGE_QUANTILE = 0.995
 SELECTED = 64  # of a batch of 256
 
@@ -45,8 +46,8 @@ def main(run_dir: Path, updates: int, variant: str) -> None:
     split = int(0.8 * n)
     objects, next_objects = buf.objects[:n], buf.next_objects[:n]
     stacked = np.argwhere(next_objects[:, :, 2] > objects[:, :, 2] + 0.5)  # (transition, box)
-    change = ((next_objects[:split][:, :, CHANGE_COLUMNS] - objects[:split][:, :, CHANGE_COLUMNS]) ** 2).sum(-1)
-    pools = {"stackings": stacked[stacked[:, 0] < split], "change": np.argwhere(change >= max(np.quantile(change, CHANGE_QUANTILE), 1e-6))}
+    change = largest_changes(objects[:split], next_objects[:split], buf.change_columns, CHANGE_QUANTILE)  # the trainer's rule
+    pools = {"stackings": stacked[stacked[:, 0] < split], "change": change}
     rng = np.random.default_rng(0)
 
     def batch(idx, a):

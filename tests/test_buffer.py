@@ -258,3 +258,56 @@ def test_prioritised_replay_draws_rows_in_proportion_to_their_priority():
 def test_prioritised_sampling_needs_priorities():
     with pytest.raises(ValueError, match="priority"):
         filled(capacity=4, steps=4).sample_prioritized(2, np.random.default_rng(0))
+
+
+def test_largest_changes_are_the_top_quantile_of_squared_change_without_velocities():
+    # 200 transitions of 3 objects with columns x, vx, z: object 1 jumps in z at rows 10 and 50,
+    # object 2 moves 0.5 in x at row 70; velocities change hugely everywhere and must not count
+    rng = np.random.default_rng(0)
+    objects = rng.normal(size=(200, 3, 3)).astype(np.float32)
+    next_objects = objects.copy()
+    next_objects[:, :, 1] += 100.0 * rng.normal(size=(200, 3))  # vx
+    next_objects[:, :, 0] += 1e-3 * rng.normal(size=(200, 3))  # tiny drift in x
+    next_objects[[10, 50], 1, 2] += 1.0
+    next_objects[70, 2, 0] += 0.5
+    buf = ReplayBuffer(3, 3, 0, 1, BufferConfig(capacity=200), object_columns=("x", "vx", "z"))
+    for o, o2 in zip(objects, next_objects):
+        buf.add({"objects": o, "agent": np.zeros(0), "goal": np.array([0, 1])}, [0.0], 0.0, {"objects": o2, "agent": np.zeros(0), "goal": np.array([0, 1])}, False)
+    np.testing.assert_array_equal(buf.change_columns, [0, 2])
+    top = buf.change_pool(1 - 3 / 600)  # the 3 largest of 600 pairs
+    assert sorted(map(tuple, top.tolist())) == [(10, 1), (50, 1), (70, 2)]
+    # the pool is what a hand loop over every pair finds
+    score = {(t, k): (next_objects[t, k, 0] - objects[t, k, 0]) ** 2 + (next_objects[t, k, 2] - objects[t, k, 2]) ** 2 for t in range(200) for k in range(3)}
+    cut = np.quantile(list(score.values()), 0.9)
+    expected = sorted(p for p, v in score.items() if v >= cut)
+    assert sorted(map(tuple, buf.change_pool(0.9).tolist())) == expected
+
+
+def test_change_rich_batches_put_the_changed_object_as_a_and_another_as_b():
+    rng = np.random.default_rng(1)
+    buf = ReplayBuffer(3, 2, 1, 1, BufferConfig(capacity=500), object_columns=("x", "y"))
+    moved = {}
+    for t in range(500):
+        o = rng.normal(size=(3, 2)).astype(np.float32)
+        o2 = o.copy()
+        if t % 50 == 7:  # one object in ten rows makes a large move
+            moved[t] = t % 3
+            o2[t % 3, 0] += 5.0
+        goal = np.array([t % 3, (t + 1) % 3]) if t % 2 else np.array([(t + 2) % 3, t % 3])  # half of them have the mover as B
+        buf.add({"objects": o, "agent": np.zeros(1), "goal": goal}, [0.0], 0.0, {"objects": o2, "agent": np.zeros(1), "goal": goal}, False)
+    batch = buf.sample(400, np.random.default_rng(2), changes=0.25, change_quantile=1 - 10 / 1500)
+    first = 100
+    rows = (batch.next_objects[:first] - batch.objects[:first])[..., 0].abs().argmax(1)  # the object that moved
+    a, b = batch.goal[:first, 0], batch.goal[:first, 1]
+    assert (batch.next_objects[:first] - batch.objects[:first]).abs().max(-1).values.max(-1).values.min() >= 4.99
+    assert torch.equal(a, rows) and bool((b != a).all())
+    assert len({tuple(r.tolist()) for r in batch.objects[:first, :, 0]}) == 10  # every pool row gets drawn
+    rest = batch.objects[first:]  # uniform: mostly rows without a move
+    assert float(((batch.next_objects[first:] - rest).abs() > 1).any(-1).any(-1).float().mean()) < 0.1
+
+
+def test_change_rich_batches_need_two_objects():
+    buf = ReplayBuffer(1, 2, 0, 1, BufferConfig(capacity=10))
+    buf.add({"objects": np.zeros((1, 2)), "agent": np.zeros(0), "goal": np.zeros(2)}, [0.0], 0.0, {"objects": np.ones((1, 2)), "agent": np.zeros(0), "goal": np.zeros(2)}, False)
+    with pytest.raises(ValueError, match="two or more objects"):
+        buf.sample(4, np.random.default_rng(0), changes=0.5)

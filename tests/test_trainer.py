@@ -12,7 +12,8 @@ import pytest
 import torch
 
 import coil
-from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
+from coil.buffer import ReplayBuffer
+from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
 from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, near_distance, read_config, reset_near, train
 
 
@@ -103,6 +104,24 @@ def test_start_near_grow_widens_the_near_starts_to_the_whole_arena():
     assert near_distance(config, env, 10**6) == pytest.approx(corners)
     fixed = TrainConfig(start_near=1.0, start_near_distance=1.0)
     assert near_distance(fixed, env, 10**6) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("priority", [0.0, 0.6])
+def test_the_reward_model_learns_from_change_rich_batches_when_asked(tmp_path, monkeypatch, priority):
+    calls = []
+    sample = ReplayBuffer.sample
+
+    def spy(self, batch_size, rng, relabel=0.0, changes=0.0, change_quantile=0.995):
+        calls.append((changes, change_quantile))
+        return sample(self, batch_size, rng, relabel, changes, change_quantile)
+
+    monkeypatch.setattr(ReplayBuffer, "sample", spy)
+    config = tiny(tmp_path / "run", steps=120)
+    config = dataclasses.replace(config, reward=RewardConfig(change_batch=0.25, change_quantile=0.99), buffer=BufferConfig(priority=priority))
+    train(config)
+    updates = 120 - 60
+    assert calls.count((0.25, 0.99)) == updates  # one change-rich batch for the model per update
+    assert len(calls) == updates * (1 if priority > 0 else 2)  # and the critics' own (uniform) batch without priorities
 
 
 def test_resume_continues_where_the_run_stopped(tmp_path):

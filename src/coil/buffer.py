@@ -87,6 +87,21 @@ def object_columns(env) -> tuple[str, ...]:
 PRIORITY_EPS = 1e-3
 """Added to |TD error| in prioritised replay, so that every stored transition can be drawn."""
 
+VELOCITY_COLUMNS = ("vx", "vy", "omega")
+"""Object columns a change score leaves out: a push or a grab changes velocities at every step, so
+they would fill the largest changes with grabs (velocities are ten times a step's displacement)."""
+
+
+def largest_changes(objects: np.ndarray, next_objects: np.ndarray, columns: np.ndarray, quantile: float) -> np.ndarray:
+    """The (transition, object) pairs whose squared change of ``columns`` between s and s' is at or
+    above its ``quantile`` over all pairs (and not zero): (M, 2) int64, in row order.
+
+    ``objects`` and ``next_objects`` are (T, N, D). The selection reads no label and no reward:
+    in Stacking Box the 0.5% largest changes hold most of a buffer's stackings."""
+    change = ((next_objects[:, :, columns] - objects[:, :, columns]) ** 2).sum(-1)  # (T, N)
+    threshold = max(float(np.quantile(change, quantile)), 1e-6) if change.size else 1e-6
+    return np.argwhere(change >= threshold)
+
 
 class ReplayBuffer:
     """A NumPy ring buffer of object-centric transitions, stored as float32.
@@ -135,6 +150,11 @@ class ReplayBuffer:
         # prioritised replay: each row's (|TD error| + PRIORITY_EPS)^alpha, new rows at the largest so far
         self.priorities = np.zeros(c, dtype=np.float64) if config.priority > 0 else None
         self.max_priority = 1.0
+        # the columns of an object's change score (all but velocities) and the cached largest changes
+        self.change_columns = np.array([i for i in range(object_dim) if i >= len(self.object_columns) or self.object_columns[i] not in VELOCITY_COLUMNS])
+        self.adds = 0  # transitions added since the change pool was last computed
+        self._change_pool: np.ndarray | None = None
+        self._change_quantile: float | None = None
 
     def __len__(self) -> int:
         return self.size
@@ -163,12 +183,40 @@ class ReplayBuffer:
             self.priorities[i] = self.max_priority
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.adds += 1
 
-    def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0) -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0, changes: float = 0.0, change_quantile: float = 0.995) -> Batch:
         """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
-        rows gets a new goal (see :func:`relabel_goals`)."""
+        rows gets a new goal (see :func:`relabel_goals`).
+
+        With ``changes`` > 0, that fraction of the rows (the first ones) comes instead from the
+        stored transitions with the largest changes of an object's state (:func:`largest_changes`
+        at ``change_quantile``, all pairs weighted equally), that object as A and the stored B as B
+        (another object where the stored B is that object): batches for the reward's model, rich
+        in the rare steps it predicts worst."""
         idx = self._starts(batch_size, rng)
-        return self._batch(idx, self._goals(idx, rng, relabel))
+        goal = self._goals(idx, rng, relabel)
+        m = int(round(changes * batch_size))
+        if m > 0:
+            if self.objects.shape[1] < 2:
+                raise ValueError("change-rich batches need observations of two or more objects (A and B)")
+            pool = self.change_pool(change_quantile)
+            if len(pool):
+                pick = pool[rng.integers(0, len(pool), size=m)]
+                idx[:m] = pick[:, 0]
+                a, b = pick[:, 1], self.goal[pick[:, 0], 1].astype(np.int64)
+                clash = b == a
+                b[clash] = (a[clash] + rng.integers(1, self.objects.shape[1], size=int(clash.sum()))) % self.objects.shape[1]
+                goal[:m] = np.stack([a, b], axis=1)
+        return self._batch(idx, goal)
+
+    def change_pool(self, quantile: float) -> np.ndarray:
+        """The stored (row, object) pairs with the largest changes (:func:`largest_changes`),
+        recomputed once 1% of the buffer (at least 1,000 transitions) was added since the last time."""
+        if self._change_pool is None or self.adds >= max(1000, self.size // 100) or self._change_quantile != quantile:
+            self._change_pool = largest_changes(self.objects[: self.size], self.next_objects[: self.size], self.change_columns, quantile)
+            self._change_quantile, self.adds = quantile, 0
+        return self._change_pool
 
     def sample_sequences(self, batch_size: int, steps: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, torch.Tensor]:
         """``steps`` consecutive transitions from each of ``batch_size`` uniform starts (for n-step

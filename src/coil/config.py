@@ -233,6 +233,17 @@ class RewardConfig:
         "at grabs",
     )
     lr: float = param(3e-4, "learning rate of the reward's model (forward model, successor features, RND)", 1e-7, 1.0)
+    change_batch: float = param(
+        0.0,
+        "fraction of each batch of the reward's model drawn from the stored transitions with the largest changes of "
+        "an object's state (x, y, z, held...: all columns but velocities), that object as A; the rest uniform. No "
+        "label is read. In Stacking Box a forward model on uniform batches never learns the rare stacking step, so "
+        "eq. 1 pays its error there whichever box A lands on (measured offline, benchmarks/model_batches.py: a "
+        "quarter of change rows halved the held-out stacking error); 0 draws uniform batches, as the paper does",
+        0.0,
+        1.0,
+    )
+    change_quantile: float = param(0.995, "the quantile of the change score above which a (transition, object) pair is a largest change", 0.0, 1.0)
     sf_gamma: float = param(0.9, "discount of the successor features (eq. 4)", 0.0, 0.9999)
     tau: float = param(0.005, "Polyak rate of the successor features' target network", 0.0, 1.0)
     normalize: bool = param(True, "divide intrinsic rewards by their running root-mean-square", choices=(True, False))

@@ -331,19 +331,23 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if run.step > c.sac.warmup_steps and len(buffer) >= max(c.sac.batch_size, c.sac.warmup_steps):
             run.update_credit += c.sac.updates_per_step
             while run.update_credit >= 1.0:
+                # the reward's model, then the policy on its reward. The model learns from the data as it is
+                # (the policy's uniform batch, or the first steps of its sequences), from its own uniform batch
+                # where the critics' batch is prioritised, or from its own change-rich batch
+                own = c.buffer.priority > 0 or c.reward.change_batch > 0
+                if own:
+                    info_m = reward.update(buffer.sample(c.sac.batch_size, run.rng, run.relabel, c.reward.change_batch, c.reward.change_quantile))
                 if c.buffer.priority > 0:
-                    # the reward's model learns from the data as it is (a uniform batch), the critics by priority
-                    info_m = reward.update(buffer.sample(c.sac.batch_size, run.rng, run.relabel))
                     batch, rows, weights = buffer.sample_prioritized(c.sac.batch_size, run.rng, run.relabel)
                     info_u = {**agent.update(batch, reward, weights=weights), **info_m}
                     buffer.update_priorities(rows, info_u["td_error"])
                 elif c.sac.n_step == 1:
                     batch = buffer.sample(c.sac.batch_size, run.rng, run.relabel)
-                    info_m = reward.update(batch)  # the reward's model, then the policy on its reward
+                    info_m = info_m if own else reward.update(batch)
                     info_u = {**agent.update(batch, reward), **info_m}
-                else:  # n steps of each sequence; the reward's model learns from their first steps
+                else:  # n steps of each sequence
                     batch, valid = buffer.sample_sequences(c.sac.batch_size, c.sac.n_step, run.rng, run.relabel)
-                    info_m = reward.update(batch.rows(slice(0, c.sac.batch_size)))
+                    info_m = info_m if own else reward.update(batch.rows(slice(0, c.sac.batch_size)))
                     info_u = {**agent.update(batch, reward, valid), **info_m}
                 run.update_credit -= 1.0
 
