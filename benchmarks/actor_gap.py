@@ -1,0 +1,67 @@
+"""Diagnostic: does a Stacking Box run's actor take the action its critic values most?
+
+Plays 20 episodes of the run's deterministic policy (random layouts and goals) and, at every step,
+compares the critics' Q (min of the twins) of the policy's action with the best Q over a grid of
+50 actions (x, y velocity in {-1, -0.5, 0, 0.5, 1}, grab off or on). Prints the mean gap and the
+share of steps where the grid beats the policy by more than 1, by phase (A free, A held off the boxes,
+A on B, A on another box), and, while A is held off the boxes, the mean cosine with B - A of the policy's motion and of the
+grid's best motion; and the cosine of the cursor's motion with A - cursor (the way to A). A critic that prefers carrying A to B while the actor does not points at the
+actor's optimisation, not at the reward. Usage::
+
+    python benchmarks/actor_gap.py RUN_DIR
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coil.rewards import pilot_play
+from coil.trainer import load_run
+
+GRID = torch.tensor([[vx, vy, g] for vx, vy, g in itertools.product((-1, -0.5, 0, 0.5, 1), (-1, -0.5, 0, 0.5, 1), (-1.0, 1.0))], dtype=torch.float32)
+
+
+def cosine(move: np.ndarray, to_b: np.ndarray) -> np.ndarray:
+    return (move * to_b).sum(1) / (np.linalg.norm(move, axis=1) * np.linalg.norm(to_b, axis=1) + 1e-9)
+
+
+def main(run_dir: Path) -> None:
+    torch.set_num_threads(1)
+    run = load_run(run_dir)
+    agent = run.agent
+    data = pilot_play(run.env, 2000, seed=7, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=lambda o: agent.act(o, deterministic=True))
+    n = len(data)
+    goal = data.goal[:n].astype(np.int64)
+    obs = data._batch(np.arange(n), goal).obs
+    with torch.no_grad():
+        q_policy = torch.min(*agent.critic(obs, agent.to_unit_action(torch.as_tensor(data.action[:n]))))  # (n,)
+        q_grid = torch.stack([torch.min(*agent.critic(obs, agent.to_unit_action(a.expand(n, -1)))) for a in GRID], 1)  # (n, 50)
+    best = q_grid.argmax(1)
+    gap = (q_grid.max(1).values - q_policy).numpy()
+    rows = np.arange(n)
+    a, b = data.objects[rows, goal[:, 0]], data.objects[rows, goal[:, 1]]
+    held, on_box = a[:, 5] > 0.5, a[:, 2] > 0.5
+    to_b = b[:, :2] - a[:, :2]
+    print(f"{run_dir}: step {run.step}, {n} steps of the deterministic policy, success {(data.reward[:n].reshape(-1, 100) > 0).any(1).mean():.2f}")
+    to_a = a[:, :2] - data.agent[:n, :2]  # from the cursor to A
+    print("| phase | share of steps | mean Q(policy) | mean best-grid gap | share gap > 1 | cosine to B, policy | cosine to B, grid's best | cursor's cosine to A, policy | grid's best |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    on_b = on_box & (a[:, 2] > b[:, 2] + 0.5) & (np.abs(to_b).max(1) < 2 * run.env.unwrapped.half)
+    phases = (("A free", ~held & ~on_box), ("A held, off the boxes", held & ~on_box), ("A on B", on_b), ("A on another box", on_box & ~on_b))
+    for name, m in phases:
+        if not m.any():
+            continue
+        cos_p = cosine(data.action[:n][m, :2], to_b[m]).mean()
+        cos_g = cosine(GRID[best[m], :2].numpy(), to_b[m]).mean()
+        cos_pa = cosine(data.action[:n][m, :2], to_a[m]).mean()
+        cos_ga = cosine(GRID[best[m], :2].numpy(), to_a[m]).mean()
+        print(f"| {name} | {m.mean():.2f} | {q_policy[m].mean():.2f} | {gap[m].mean():.2f} | {(gap[m] > 1).mean():.2f} | {cos_p:+.2f} | {cos_g:+.2f} | {cos_pa:+.2f} | {cos_ga:+.2f} |")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]))
