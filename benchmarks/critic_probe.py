@@ -5,7 +5,10 @@ the cursor on A's centre, and A is grabbed; then for the actions toward B (+x at
 hold still, away from B, sideways (+y) and the run's own deterministic action, prints the
 critics' Q (min of the twins; with ``SACConfig.model_reward`` the critics' part plus the reward's
 model at that action) and the normalised reward the run's model pays for the step's real
-outcome. At gap 0.8 one step toward B stacks A on it. 8 layouts per gap. The counterfactual
+outcome. At gap 0.8 one step toward B stacks A on it. 8 layouts per gap. Then the way to A: the
+cursor put at a distance from a free A (16 layouts per distance), Q of moving toward A, away,
+still, sideways (grab on) and of the policy's action, and the policy's cosine with A - cursor
+(within 0.35 in x and y the cursor is over A and grabs it at once). The counterfactual
 states come from the run's saved replay buffer, or else from 5,000 steps of its policy. Then, on 20
 episodes of the run's deterministic policy: success, how often it holds A, and the mean cosine of
 its motion with the direction from A to B while it carries A. Usage::
@@ -29,6 +32,7 @@ from coil.trainer import BUFFER, load_run
 
 ACTIONS = {"toward": [1.0, 0.0, 1.0], "still": [0.0, 0.0, 1.0], "away": [-1.0, 0.0, 1.0], "sideways": [0.0, 1.0, 1.0]}
 GAPS = (0.8, 1.0, 1.3, 1.8, 2.5)
+REACH = (0.0, 0.3, 0.6, 1.0, 1.5, 2.0, 3.0)
 
 
 def tensors(x) -> torch.Tensor:
@@ -74,6 +78,31 @@ def main(run_dir: Path) -> None:
                 cells[name].append((float(q), float(r)))
         row = " | ".join(f"{np.mean([c[0] for c in v]):.2f} / {np.mean([c[1] for c in v]):.2f}" for v in cells.values())
         print(f"| {gap} | {row} | {' '.join(f'{x:+.2f}' for x in xs)} |")
+    # the way to A: the cursor put at a distance from a free A (16 layouts per distance)
+    print("\n| cursor's distance from A (A free) | Q toward A | away | still | sideways | policy | std of Q(policy) over layouts | policy's cosine with A - cursor |")
+    print("|---|---|---|---|---|---|---|---|")
+    for d in REACH:
+        q, cos = {name: [] for name in ("toward", "away", "still", "sideways", "policy")}, []
+        for trial in range(16):
+            rng = np.random.default_rng(100 + trial)
+            obs, _ = env.reset(seed=100 + trial)
+            layout, a = env.layout_from_obs(obs), int(obs["goal"][0])
+            for _ in range(50):  # a cursor position inside the arena at that distance
+                angle = rng.uniform(0.0, 2.0 * np.pi)
+                cursor = layout["objects"][a] + d * np.array([np.cos(angle), np.sin(angle)])
+                if np.abs(cursor).max() < env.arena_half - 0.2:
+                    break
+            obs, _ = env.reset(options={"goal": tuple(int(g) for g in obs["goal"]), "layout": {"objects": layout["objects"], "agent": cursor}})
+            o = agent.obs_to_tensors(obs)
+            u = layout["objects"][a] - cursor
+            u = u / (np.linalg.norm(u) + 1e-9)
+            policy = agent.act(obs, deterministic=True)
+            cos.append(float(policy[:2] @ u / (np.linalg.norm(policy[:2]) + 1e-9)))
+            moves = {"toward": u, "away": -u, "still": 0 * u, "sideways": np.array([-u[1], u[0]])}
+            for name, a_env in [*((k, [*v, 1.0]) for k, v in moves.items()), ("policy", list(policy))]:
+                with torch.no_grad():
+                    q[name].append(float(torch.min(*agent.critic(o, agent.to_unit_action(torch.tensor([a_env], dtype=torch.float32))))))
+        print(f"| {d} | " + " | ".join(f"{np.mean(v):.2f}" for v in q.values()) + f" | {np.std(q['policy']):.2f} | {np.mean(cos):+.2f} |")
     # and in the run's own episodes (20, random layouts and goals, deterministic policy)
     data = pilot_play(run.env, 2000, seed=7, pilot_fraction=1.0, noise=0.0, oracle_samples=0, policy=lambda o: agent.act(o, deterministic=True))
     n = len(data)
