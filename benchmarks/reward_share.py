@@ -3,7 +3,7 @@
 Reads a run directory with a saved replay buffer (``--train-save-buffer true``; the campaigns
 save theirs; without one, 5,000 steps of the run's own policy stand in), draws 20,000 of its last
 30,000 transitions, and prints per kind of event (A
-stacked, A falls, grab A, release A, holding A still or moving, A free and moving, A at rest: on B, on another box, on the floor): the
+stacked, A falls, grab A, release A, holding A still or moving, A free and moving, A at rest: on B, on another box, on the floor; B at rest on A): the
 share of transitions, the mean normalised reward and its share of all reward, and two parts of
 it: the forward model's factual error ||o_A' - f(s, a)||^2 and the prediction difference
 ||f(s, a) - f(s~, a)||^2 (what ``RewardConfig.forward_target='predicted'`` pays). A JSON object
@@ -74,6 +74,7 @@ def main(run_dir: Path, buffer_overrides: dict) -> None:
     events["  at rest on B"] = at_rest & on_b
     events["  at rest on another box"] = at_rest & ~on_b & (a2[:, 2] > 0.5)
     events["  at rest on the floor"] = at_rest & (a2[:, 2] <= 0.5)
+    events["B at rest on A (roles swapped)"] = (b2[:, 2] > a2[:, 2] + 0.5) & (np.abs(a2[:, :2] - b2[:, :2]).max(1) < 2 * run.env.unwrapped.half) & (b2[:, 5] < 0.5)
     print(f"{run_dir}: step {run.step}, {len(idx)} transitions, normalised by {scale:.4g}")
     print("| event | share of transitions | mean reward | share of reward | factual error | prediction difference |")
     print("|---|---|---|---|---|---|")
