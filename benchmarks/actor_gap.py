@@ -4,7 +4,7 @@ Plays 20 episodes of the run's deterministic policy (random layouts and goals) a
 compares the critics' Q (min of the twins) of the policy's action with the best Q over a grid of
 50 actions (x, y velocity in {-1, -0.5, 0, 0.5, 1}, grab off or on). Prints the mean gap and the
 share of steps where the grid beats the policy by more than 1, by phase (A free, A held off the boxes,
-A on B, A on another box), and, while A is held off the boxes, the mean cosine with B - A of the policy's motion and of the
+A on B, A on another box, B on A), and, while A is held off the boxes, the mean cosine with B - A of the policy's motion and of the
 grid's best motion; and the cosine of the cursor's motion with A - cursor (the way to A). A critic that prefers carrying A to B while the actor does not points at the
 actor's optimisation, not at the reward. Usage::
 
@@ -52,7 +52,8 @@ def main(run_dir: Path) -> None:
     print("| phase | share of steps | mean Q(policy) | mean best-grid gap | share gap > 1 | cosine to B, policy | cosine to B, grid's best | cursor's cosine to A, policy | grid's best |")
     print("|---|---|---|---|---|---|---|---|---|")
     on_b = on_box & (a[:, 2] > b[:, 2] + 0.5) & (np.abs(to_b).max(1) < 2 * run.env.unwrapped.half)
-    phases = (("A free", ~held & ~on_box), ("A held, off the boxes", held & ~on_box), ("A on B", on_b), ("A on another box", on_box & ~on_b))
+    b_on_a = (b[:, 2] > a[:, 2] + 0.5) & (np.abs(to_b).max(1) < 2 * run.env.unwrapped.half) & (b[:, 5] < 0.5)  # the roles swapped
+    phases = (("A free", ~held & ~on_box & ~b_on_a), ("A held, off the boxes", held & ~on_box), ("A on B", on_b), ("A on another box", on_box & ~on_b), ("B on A", b_on_a))
     for name, m in phases:
         if not m.any():
             continue
