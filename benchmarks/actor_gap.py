@@ -2,11 +2,13 @@
 
 Plays 20 episodes of the run's deterministic policy (random layouts and goals) and, at every step,
 compares the critics' Q (min of the twins) of the policy's action with the best Q over a grid of
-50 actions (x, y velocity in {-1, -0.5, 0, 0.5, 1}, grab off or on). Prints the mean gap and the
-share of steps where the grid beats the policy by more than 1, by phase (A free, A held off the boxes,
-A on B, A on another box, B on A), and, while A is held off the boxes, the mean cosine with B - A of the policy's motion and of the
-grid's best motion; and the cosine of the cursor's motion with A - cursor (the way to A). A critic that prefers carrying A to B while the actor does not points at the
-actor's optimisation, not at the reward. Usage::
+50 actions (x, y velocity in {-1, -0.5, 0, 0.5, 1}, grab off or on). By phase (A free, A held off
+the boxes, A on B, A on another box, B on A) it prints the mean gap, the share of steps where the
+grid beats the policy by more than 1, and the cosines of the policy's motion and of the grid's
+best motion with B - A and with A - cursor (the way to A). Then, by step of the episode until A
+is first held, the cursor's cosine with A - cursor and its distance from A. A critic that prefers
+a motion the actor does not take points at the actor's optimisation; a critic that prefers none
+points at the values it learned. Usage::
 
     python benchmarks/actor_gap.py RUN_DIR
 """
@@ -62,6 +64,18 @@ def main(run_dir: Path) -> None:
         cos_pa = cosine(data.action[:n][m, :2], to_a[m]).mean()
         cos_ga = cosine(GRID[best[m], :2].numpy(), to_a[m]).mean()
         print(f"| {name} | {m.mean():.2f} | {q_policy[m].mean():.2f} | {gap[m].mean():.2f} | {(gap[m] > 1).mean():.2f} | {cos_p:+.2f} | {cos_g:+.2f} | {cos_pa:+.2f} | {cos_ga:+.2f} |")
+    # the approach, by step of the episode until A is first held
+    episodes = n // 100
+    held_ep = held[: episodes * 100].reshape(episodes, 100)
+    before = np.cumsum(held_ep, axis=1) == 0  # (episodes, 100): A not yet held
+    cos_a = cosine(data.action[: episodes * 100, :2], to_a[: episodes * 100]).reshape(episodes, 100)
+    far = np.abs(to_a[: episodes * 100]).max(1).reshape(episodes, 100)
+    print("\n| step of the episode | episodes not yet holding A | cursor's cosine to A, policy | median Chebyshev distance cursor-A |")
+    print("|---|---|---|---|")
+    for t in (0, 2, 5, 10, 20, 30, 50):
+        m = before[:, t]
+        if m.any():
+            print(f"| {t} | {m.sum()} of {episodes} | {cos_a[m, t].mean():+.2f} | {np.median(far[m, t]):.2f} |")
 
 
 if __name__ == "__main__":
