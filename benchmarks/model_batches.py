@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coil.buffer import largest_changes
+from coil.buffer import largest_changes, other_objects
 from coil.nets import ForwardModel, make_encoder
 from coil.rewards import counterfactual_outputs, gather_object
 from coil.trainer import BUFFER, load_run
@@ -53,7 +53,7 @@ def main(run_dir: Path, updates: int, variant: str) -> None:
     def batch(idx, a):
         b = buf.goal[idx, 1].astype(np.int64)
         clash = b == a  # B must differ from A: another box then
-        b[clash] = (a[clash] + 1 + rng.integers(0, n_obj - 1, clash.sum())) % n_obj
+        b[clash] = other_objects(a[clash], n_obj, rng)
         return buf._batch(idx, np.stack([a, b], 1))
 
     torch.manual_seed(0)

@@ -60,6 +60,11 @@ def factored(obs) -> dict[str, np.ndarray]:
     }
 
 
+def other_objects(a: np.ndarray, num_objects: int, rng: np.random.Generator) -> np.ndarray:
+    """For each index in ``a``, a uniformly random object index other than it (a B for that A)."""
+    return (a + rng.integers(1, num_objects, size=len(a))) % num_objects
+
+
 def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator, held: np.ndarray | None = None) -> np.ndarray:
     """Goals (B, 2) with each row, with probability ``fraction``, replaced by a uniformly random
     ordered pair of distinct objects. A reward computed from the transition and its goal (every
@@ -73,7 +78,7 @@ def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.r
     a = rng.integers(0, num_objects, size=len(goal))
     if held is not None:
         a = np.where(held >= 0, held, a)
-    b = (a + rng.integers(1, num_objects, size=len(goal))) % num_objects  # never a
+    b = other_objects(a, num_objects, rng)
     goal[rows] = np.stack([a, b], axis=1)[rows]
     return goal
 
@@ -206,7 +211,7 @@ class ReplayBuffer:
                 idx[:m] = pick[:, 0]
                 a, b = pick[:, 1], self.goal[pick[:, 0], 1].astype(np.int64)
                 clash = b == a
-                b[clash] = (a[clash] + rng.integers(1, self.objects.shape[1], size=int(clash.sum()))) % self.objects.shape[1]
+                b[clash] = other_objects(a[clash], self.objects.shape[1], rng)
                 goal[:m] = np.stack([a, b], axis=1)
         return self._batch(idx, goal)
 
