@@ -24,12 +24,14 @@ import torch
 
 from coil.rewards import pilot_play
 from coil.trainer import load_run
+from stacking_specificity import rests_on  # benchmarks/ is on the path when run as a script
 
 GRID = torch.tensor([[vx, vy, g] for vx, vy, g in itertools.product((-1, -0.5, 0, 0.5, 1), (-1, -0.5, 0, 0.5, 1), (-1.0, 1.0))], dtype=torch.float32)
 
 
-def cosine(move: np.ndarray, to_b: np.ndarray) -> np.ndarray:
-    return (move * to_b).sum(1) / (np.linalg.norm(move, axis=1) * np.linalg.norm(to_b, axis=1) + 1e-9)
+def cosine(move: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Per row, the cosine of the angle between ``move`` and ``direction`` (T, 2); 0 for a zero move."""
+    return (move * direction).sum(1) / (np.linalg.norm(move, axis=1) * np.linalg.norm(direction, axis=1) + 1e-9)
 
 
 def main(run_dir: Path) -> None:
@@ -48,13 +50,12 @@ def main(run_dir: Path) -> None:
     rows = np.arange(n)
     a, b = data.objects[rows, goal[:, 0]], data.objects[rows, goal[:, 1]]
     held, on_box = a[:, 5] > 0.5, a[:, 2] > 0.5
-    to_b = b[:, :2] - a[:, :2]
+    to_b, to_a = b[:, :2] - a[:, :2], a[:, :2] - data.agent[:n, :2]  # from A to B, from the cursor to A
     print(f"{run_dir}: step {run.step}, {n} steps of the deterministic policy, success {(data.reward[:n].reshape(-1, 100) > 0).any(1).mean():.2f}")
-    to_a = a[:, :2] - data.agent[:n, :2]  # from the cursor to A
     print("| phase | share of steps | mean Q(policy) | mean best-grid gap | share gap > 1 | cosine to B, policy | cosine to B, grid's best | cursor's cosine to A, policy | grid's best |")
     print("|---|---|---|---|---|---|---|---|---|")
-    on_b = on_box & (a[:, 2] > b[:, 2] + 0.5) & (np.abs(to_b).max(1) < 2 * run.env.unwrapped.half)
-    b_on_a = (b[:, 2] > a[:, 2] + 0.5) & (np.abs(to_b).max(1) < 2 * run.env.unwrapped.half) & (b[:, 5] < 0.5)  # the roles swapped
+    on_b = rests_on(a, b, run.env.unwrapped.half)
+    b_on_a = rests_on(b, a, run.env.unwrapped.half) & (b[:, 5] < 0.5)  # the roles swapped
     phases = (("A free", ~held & ~on_box & ~b_on_a), ("A held, off the boxes", held & ~on_box), ("A on B", on_b), ("A on another box", on_box & ~on_b), ("B on A", b_on_a))
     for name, m in phases:
         if not m.any():

@@ -29,6 +29,7 @@ import coil  # noqa: F401
 from coil.buffer import Batch
 from coil.rewards import pilot_play
 from coil.trainer import BUFFER, load_run
+from actor_gap import cosine  # benchmarks/ is on the path when run as a script
 
 ACTIONS = {"toward": [1.0, 0.0, 1.0], "still": [0.0, 0.0, 1.0], "away": [-1.0, 0.0, 1.0], "sideways": [0.0, 1.0, 1.0]}
 GAPS = (0.8, 1.0, 1.3, 1.8, 2.5)
@@ -97,7 +98,7 @@ def main(run_dir: Path) -> None:
             u = layout["objects"][a] - cursor
             u = u / (np.linalg.norm(u) + 1e-9)
             policy = agent.act(obs, deterministic=True)
-            cos.append(float(policy[:2] @ u / (np.linalg.norm(policy[:2]) + 1e-9)))
+            cos.append(float(cosine(policy[None, :2], u[None])[0]))
             moves = {"toward": u, "away": -u, "still": 0 * u, "sideways": np.array([-u[1], u[0]])}
             for name, a_env in [*((k, [*v, 1.0]) for k, v in moves.items()), ("policy", list(policy))]:
                 with torch.no_grad():
@@ -110,9 +111,9 @@ def main(run_dir: Path) -> None:
     a, b = data.objects[rows, goal[:, 0]], data.objects[rows, goal[:, 1]]
     carrying = (a[:, 5] > 0.5) & (a[:, 2] < 0.5)  # A held and not on a box
     to_b, move = b[:, :2] - a[:, :2], data.action[:n, :2]
-    cosine = (move * to_b).sum(1) / (np.linalg.norm(move, axis=1) * np.linalg.norm(to_b, axis=1) + 1e-9)
+    toward_b = cosine(move, to_b)
     print(f"own episodes: success {(data.reward[:n].reshape(-1, 100) > 0).any(1).mean():.2f}, holds A in {(a[:, 5] > 0.5).mean():.2f} of steps, "
-          f"mean cosine of the cursor's motion with B - A while carrying A: {cosine[carrying].mean():+.2f}")
+          f"mean cosine of the cursor's motion with B - A while carrying A: {toward_b[carrying].mean():+.2f}")
 
 
 if __name__ == "__main__":

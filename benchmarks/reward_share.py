@@ -24,6 +24,7 @@ import torch
 
 from coil.rewards import counterfactual_outputs, gather_object, pilot_play, prediction_error
 from coil.trainer import BUFFER, load_run
+from stacking_specificity import rests_on  # benchmarks/ is on the path when run as a script
 
 
 def main(run_dir: Path, buffer_overrides: dict) -> None:
@@ -69,12 +70,12 @@ def main(run_dir: Path, buffer_overrides: dict) -> None:
     events["  of which A at a wall"] = carrying & (wall < 0.02)
     events["  of which A off the walls"] = carrying & (wall >= 0.02)
     b2 = o2[rows, g[:, 1]]
-    on_b = (a2[:, 2] > b2[:, 2] + 0.5) & (np.abs(a2[:, :2] - b2[:, :2]).max(1) < 2 * run.env.unwrapped.half)  # A rests on B
+    on_b = rests_on(a2, b2, run.env.unwrapped.half)
     at_rest = events["A free, at rest"]
     events["  at rest on B"] = at_rest & on_b
     events["  at rest on another box"] = at_rest & ~on_b & (a2[:, 2] > 0.5)
     events["  at rest on the floor"] = at_rest & (a2[:, 2] <= 0.5)
-    events["B at rest on A (roles swapped)"] = (b2[:, 2] > a2[:, 2] + 0.5) & (np.abs(a2[:, :2] - b2[:, :2]).max(1) < 2 * run.env.unwrapped.half) & (b2[:, 5] < 0.5)
+    events["B at rest on A (roles swapped)"] = rests_on(b2, a2, run.env.unwrapped.half) & (b2[:, 5] < 0.5)
     print(f"{run_dir}: step {run.step}, {len(idx)} transitions, normalised by {scale:.4g}")
     print("| event | share of transitions | mean reward | share of reward | factual error | prediction difference |")
     print("|---|---|---|---|---|---|")

@@ -26,6 +26,13 @@ from coil.rewards import counterfactual_outputs, gather_object, pilot_play
 from coil.trainer import BUFFER, load_run
 
 
+def rests_on(top: np.ndarray, bottom: np.ndarray, half: float) -> np.ndarray:
+    """Per row, whether the box with state ``top`` sits above the box ``bottom`` (a higher level,
+    footprints overlapping: centres closer than a box side in x and y); states are (T, 6) rows of
+    x, y, z, vx, vy, held and ``half`` the boxes' half side."""
+    return (top[:, 2] > bottom[:, 2] + 0.5) & (np.abs(top[:, :2] - bottom[:, :2]).max(1) < 2 * half)
+
+
 def stackings(buffer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(transition, stacked box, the box it landed on) of every stacking in the buffer."""
     n = len(buffer)
