@@ -157,7 +157,7 @@ class ReplayBuffer:
         self.max_priority = 1.0
         # the columns of an object's change score (all but velocities) and the cached largest changes
         self.change_columns = np.array([i for i in range(object_dim) if i >= len(self.object_columns) or self.object_columns[i] not in VELOCITY_COLUMNS])
-        self.adds = 0  # transitions added since the change pool was last computed
+        self._added_since_pool = 0  # transitions added since the change pool was last computed
         self._change_pool: np.ndarray | None = None
         self._change_quantile: float | None = None
 
@@ -188,7 +188,7 @@ class ReplayBuffer:
             self.priorities[i] = self.max_priority
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
-        self.adds += 1
+        self._added_since_pool += 1
 
     def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0, changes: float = 0.0, change_quantile: float = 0.995) -> Batch:
         """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
@@ -218,9 +218,9 @@ class ReplayBuffer:
     def change_pool(self, quantile: float) -> np.ndarray:
         """The stored (row, object) pairs with the largest changes (:func:`largest_changes`),
         recomputed once 1% of the buffer (at least 1,000 transitions) was added since the last time."""
-        if self._change_pool is None or self.adds >= max(1000, self.size // 100) or self._change_quantile != quantile:
+        if self._change_pool is None or self._added_since_pool >= max(1000, self.size // 100) or self._change_quantile != quantile:
             self._change_pool = largest_changes(self.objects[: self.size], self.next_objects[: self.size], self.change_columns, quantile)
-            self._change_quantile, self.adds = quantile, 0
+            self._change_quantile, self._added_since_pool = quantile, 0
         return self._change_pool
 
     def sample_sequences(self, batch_size: int, steps: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, torch.Tensor]:
