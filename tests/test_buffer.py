@@ -168,6 +168,67 @@ def test_relabelling_to_the_held_object_makes_it_a():
     assert set(((goal[odd, 1] - goal[odd, 0]) % 3).tolist()) == {1, 2}  # B: either other object
 
 
+def held_episodes(steps: int, seed: int):
+    """Transitions (obs, next_obs, terminated, step) of episodes of random lengths whose next states
+    hold a random object (or none) at random, each state unique; with the episode of each step."""
+    rng = np.random.default_rng(seed)
+    columns = ("x", "y", "z", "held")
+    rows, episode, state, t = [], [], None, 0
+    while len(rows) < steps:
+        length, ep, t = int(rng.integers(1, 12)), len(set(episode)), t + 1  # a reset: a new state
+        state = fake_obs(t)
+        state["objects"][:, 3] = 0.0
+        for i in range(length):
+            t += 1
+            nxt = fake_obs(t)
+            nxt["objects"][:, 3] = 0.0
+            if rng.random() < 0.3:
+                nxt["objects"][rng.integers(0, 3), 3] = 1.0
+            rows.append((state, nxt, i == length - 1 and rng.random() < 0.5, len(rows)))
+            episode.append(ep)
+            state = nxt
+    return columns, rows[:steps], episode[:steps]
+
+
+@pytest.mark.parametrize("capacity", [500, 137])  # 137: the ring has wrapped, oldest rows overwritten
+def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
+    columns, rows, episode = held_episodes(300, seed=capacity)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity), object_columns=columns)
+    for obs, nxt, terminated, step in rows:
+        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    got = buf.next_held()
+    stored = buf.reward[: len(buf)].astype(int)  # the step each row holds
+    for row, step in enumerate(stored):  # a plain forward scan of the same episode, from this step on
+        expected = -1
+        for later in range(step, len(rows)):
+            if episode[later] != episode[step]:
+                break
+            flags = rows[later][1]["objects"][:, 3]
+            if flags.any():
+                expected = int(flags.argmax())
+                break
+        assert got[row] == expected, (row, step)
+    assert (got >= 0).mean() > 0.3  # the check above is not all -1
+    if capacity > len(rows):  # rows added after the cached computation read -1 until the next one
+        buf.add(rows[-1][1], np.zeros(2, np.float32), -1.0, fake_obs(10_000), False)
+        assert len(buf.next_held()) == len(buf) and buf.next_held()[-1] == -1
+
+
+def test_relabelling_to_the_next_held_object_makes_it_a():
+    columns, rows, _ = held_episodes(400, seed=5)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_next_held=True), object_columns=columns)
+    for obs, nxt, terminated, step in rows:
+        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
+    a = buf.next_held()[batch.reward.numpy().astype(int)]  # rows are stored in step order here
+    goal = batch.goal.numpy()
+    np.testing.assert_array_equal(goal[a >= 0, 0], a[a >= 0])
+    assert (goal[:, 0] != goal[:, 1]).all()
+    assert len(np.unique(goal[a < 0], axis=0)) == 6  # no later grab: any pair
+    with pytest.raises(ValueError, match="held"):
+        ReplayBuffer(3, 4, 2, 2).next_held()
+
+
 def test_sampling_an_empty_buffer_is_an_error():
     buf = ReplayBuffer(2, 3, 1, 1, BufferConfig(capacity=4))
     with pytest.raises(ValueError, match="empty"):

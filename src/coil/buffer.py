@@ -70,9 +70,10 @@ def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.r
     ordered pair of distinct objects. A reward computed from the transition and its goal (every
     learned one) then teaches each goal from every transition, as hindsight relabelling does
     (Andrychowicz et al. 2017): an accidental stacking of two other boxes becomes an example.
-    With ``held`` (B,) (the index of the object held in each row, -1 for none), a relabelled row
-    that holds an object gets it as A, and a random other object as B: the object the agent acts
-    on is the likely first half of an interaction, so carrying X onto Y teaches the goal (X, Y)."""
+    With ``held`` (B,) (an object the agent acts on in each row, -1 for none: the one it holds, or
+    the next one it will hold, see :meth:`ReplayBuffer.next_held`), a relabelled row with one gets
+    it as A, and a random other object as B: the object the agent acts on is the likely first half
+    of an interaction, so carrying X onto Y teaches the goal (X, Y)."""
     goal = goal.copy()
     rows = rng.random(len(goal)) < fraction
     a = rng.integers(0, num_objects, size=len(goal))
@@ -157,9 +158,8 @@ class ReplayBuffer:
         self.max_priority = 1.0
         # the columns of an object's change score (all but velocities) and the cached largest changes
         self.change_columns = np.array([i for i in range(object_dim) if i >= len(self.object_columns) or self.object_columns[i] not in VELOCITY_COLUMNS])
-        self._added_since_pool = 0  # transitions added since the change pool was last computed
-        self._change_pool: np.ndarray | None = None
-        self._change_quantile: float | None = None
+        self._adds = 0  # transitions ever added, which dates the cached arrays below
+        self._cache: dict[str, tuple] = {}  # name -> (key, adds when computed, array), see _cached
 
     def __len__(self) -> int:
         return self.size
@@ -188,7 +188,7 @@ class ReplayBuffer:
             self.priorities[i] = self.max_priority
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
-        self._added_since_pool += 1
+        self._adds += 1
 
     def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0, changes: float = 0.0, change_quantile: float = 0.995) -> Batch:
         """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
@@ -215,13 +215,53 @@ class ReplayBuffer:
                 goal[:m] = np.stack([a, b], axis=1)
         return self._batch(idx, goal)
 
+    def _cached(self, name: str, key, compute) -> np.ndarray:
+        """``compute()``, an array derived from the stored rows, kept until 1% of the buffer (at
+        least 1,000 transitions) was added since it was computed or ``key`` changes."""
+        hit = self._cache.get(name)
+        if hit is None or hit[0] != key or self._adds - hit[1] >= max(1000, self.size // 100):
+            hit = self._cache[name] = (key, self._adds, compute())
+        return hit[2]
+
     def change_pool(self, quantile: float) -> np.ndarray:
-        """The stored (row, object) pairs with the largest changes (:func:`largest_changes`),
-        recomputed once 1% of the buffer (at least 1,000 transitions) was added since the last time."""
-        if self._change_pool is None or self._added_since_pool >= max(1000, self.size // 100) or self._change_quantile != quantile:
-            self._change_pool = largest_changes(self.objects[: self.size], self.next_objects[: self.size], self.change_columns, quantile)
-            self._change_quantile, self._added_since_pool = quantile, 0
-        return self._change_pool
+        """The stored (row, object) pairs with the largest changes (:func:`largest_changes`), cached."""
+        n = self.size
+        return self._cached("change_pool", quantile, lambda: largest_changes(self.objects[:n], self.next_objects[:n], self.change_columns, quantile))
+
+    def _follows(self, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
+        """Whether row ``cur`` is the step after row ``prev`` in one episode: it was written, it is
+        not the write position, ``prev`` did not terminate, and ``cur`` begins at ``prev``'s next state."""
+        return (
+            (cur < self.size)
+            & (cur != self.pos)
+            & (self.done[prev] == 0)
+            & (self.next_objects[prev] == self.objects[cur]).all(axis=(1, 2))
+            & (self.next_agent[prev] == self.agent[cur]).all(axis=1)
+        )
+
+    def next_held(self) -> np.ndarray:
+        """(size,) int64: for each stored row, the object held in its next state or, if none, the
+        next one held later in the same episode (-1 if none is, or the episode is still running
+        past the newest row). Needs a 'held' column. Cached: rows added since the last computation
+        read -1."""
+        if self.held_column is None:
+            raise ValueError(f"next_held needs objects with a 'held' column, got {self.object_columns}")
+        held = self._cached("next_held", None, self._compute_next_held)
+        return held if len(held) == self.size else np.concatenate([held, np.full(self.size - len(held), -1)])
+
+    def _compute_next_held(self) -> np.ndarray:
+        n = self.size
+        order = np.arange(n) if n < self.capacity else (self.pos + np.arange(n)) % self.capacity  # oldest first
+        flags = self.next_objects[order, :, self.held_column] > 0.5  # (n, N)
+        hold = np.where(flags.any(1), flags.argmax(1), -1)
+        episode = np.concatenate([[0], np.cumsum(~self._follows(order[:-1], order[1:]))])
+        at = np.where(hold >= 0, np.arange(n), n)
+        first = np.minimum.accumulate(at[::-1])[::-1]  # the first row at or after each one that holds something
+        same = first < n
+        same[same] = episode[first[same]] == episode[same]
+        result = np.empty(n, dtype=np.int64)
+        result[order] = np.where(same, hold[np.minimum(first, n - 1)], -1)
+        return result
 
     def sample_sequences(self, batch_size: int, steps: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, torch.Tensor]:
         """``steps`` consecutive transitions from each of ``batch_size`` uniform starts (for n-step
@@ -234,15 +274,7 @@ class ReplayBuffer:
         rows = (idx[None, :] + np.arange(steps)[:, None]) % self.capacity  # (steps, B)
         valid = np.ones((steps, batch_size), dtype=bool)
         for i in range(1, steps):
-            prev, cur = rows[i - 1], rows[i]
-            follows = (
-                (cur < self.size)
-                & (cur != self.pos)
-                & (self.done[prev] == 0)
-                & (self.next_objects[prev] == self.objects[cur]).all(axis=(1, 2))
-                & (self.next_agent[prev] == self.agent[cur]).all(axis=1)
-            )
-            valid[i] = valid[i - 1] & follows
+            valid[i] = valid[i - 1] & self._follows(rows[i - 1], rows[i])
         goal = self._goals(idx, rng, relabel)
         return self._batch(rows.reshape(-1), np.tile(goal, (steps, 1))), self._tensor(np.ascontiguousarray(valid.T))
 
@@ -276,7 +308,9 @@ class ReplayBuffer:
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
             held = None
-            if self.config.relabel_held and self.held_column is not None:
+            if self.config.relabel_next_held and self.held_column is not None:
+                held = self.next_held()[idx]
+            elif self.config.relabel_held and self.held_column is not None:
                 flags = self.objects[idx, :, self.held_column] > 0.5  # (B, N)
                 held = np.where(flags.any(1), flags.argmax(1), -1)
             goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held)

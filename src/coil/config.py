@@ -206,6 +206,13 @@ class BufferConfig:
         "carrying X onto Y by accident teaches the goal (X, Y) (envs with a 'held' column)",
         choices=(True, False),
     )
+    relabel_next_held: bool = param(
+        False,
+        "a relabelled transition gets as A the next object the cursor holds in the same episode (in this step's next "
+        "state or later; hindsight's 'future' goals), so every approach to a box teaches the way to it as A; rows "
+        "with no later grab keep a random A (envs with a 'held' column; takes precedence over relabel_held)",
+        choices=(True, False),
+    )
 
     def __post_init__(self):
         validate(self)
