@@ -151,7 +151,7 @@ def test_relabelled_goals_are_uniform_over_ordered_pairs_and_leave_the_rest_of_t
 
 def test_relabelling_to_the_held_object_makes_it_a():
     columns = ("x", "y", "z", "held")
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_held=True), object_columns=columns)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_held=True, relabel_next_held=False), object_columns=columns)
     for t in range(40):
         obs = fake_obs(t)
         obs["objects"][:, 3] = 0.0

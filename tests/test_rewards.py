@@ -109,7 +109,8 @@ def test_every_method_gives_finite_per_transition_rewards_and_its_model_learns(m
 
 def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
     """After fitting the forward model, the counterfactual reward singles out the steps at which A
-    is put on B: there, moving B elsewhere changes where A ends up."""
+    is put on B or rests on it: there, moving B elsewhere changes where A ends up (a resting A
+    drops with B gone, ``BufferConfig.settle``, the default)."""
     env, buf = data
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
     reward = make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(lr=2e-3, normalize=False), seed=0)
@@ -120,8 +121,8 @@ def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
     assert stacked.sum() >= 10
     batch = buf.sample(len(buf), np.random.default_rng(2))
     r = reward(batch)
-    events = batch.extras["onset"]
-    assert r[events].mean() > 5 * r[~events].mean()
+    on_b = batch.extras["onset"] | batch.extras["labels"][:, env.unwrapped.LABELS.index("Stack-AB")]
+    assert r[on_b].mean() > 5 * r[~on_b].mean()
 
 
 def test_predicted_forward_target_leaves_out_the_models_own_error(data):

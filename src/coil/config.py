@@ -176,9 +176,9 @@ class BufferConfig:
         choices=(True, False),
     )
     settle: bool = param(
-        False,
+        True,
         "objects resting on a moved B drop with it gone (by B's level + 1) and B lands on the floor, as in the "
-        "simulator's intervention (envs with a 'z' column)",
+        "simulator's intervention (envs with a 'z' column); false leaves them floating where B was",
         choices=(True, False),
     )
     priority: float = param(
@@ -193,10 +193,10 @@ class BufferConfig:
         0.4, "exponent beta of prioritised replay's importance weights (N P(i))^-beta on the critics' loss (1 corrects fully)", 0.0, 1.0
     )
     relabel: float = param(
-        0.0,
-        "fraction of each sampled batch whose goal (A, B) is replaced by a random pair, so every transition teaches "
-        "every goal; applies to rewards computed from the batch (not sparse-gt, extrinsic or oracle, whose reward was "
-        "stored for the episode's goal)",
+        0.5,
+        "fraction of each sampled batch whose goal (A, B) is replaced by a random pair (A by relabel_next_held's rule "
+        "where it applies), so every transition teaches every goal; applies to rewards computed from the batch (not "
+        "sparse-gt, extrinsic or oracle, whose reward was stored for the episode's goal); 0 keeps every stored goal",
         0.0,
         1.0,
     )
@@ -207,7 +207,7 @@ class BufferConfig:
         choices=(True, False),
     )
     relabel_next_held: bool = param(
-        False,
+        True,
         "a relabelled transition gets as A the next object the cursor holds in the same episode (in this step's next "
         "state or later; hindsight's 'future' goals), so every approach to a box teaches the way to it as A; rows "
         "with no later grab keep a random A (envs with a 'held' column; takes precedence over relabel_held)",
@@ -241,7 +241,7 @@ class RewardConfig:
     )
     lr: float = param(3e-4, "learning rate of the reward's model (forward model, successor features, RND)", 1e-7, 1.0)
     change_batch: float = param(
-        0.0,
+        0.25,
         "fraction of each batch of the reward's model drawn from the stored transitions with the largest changes of "
         "an object's state (x, y, z, held...: all columns but velocities), that object as A; the rest uniform. No "
         "label is read. In Stacking Box a forward model on uniform batches never learns the rare stacking step, so "
