@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -172,7 +174,9 @@ plt.show()
 
 # %% [markdown]
 # What to expect at the full budget (this notebook, run without `COIL_SMOKE` on a 2-core CPU,
-# 20 to 25 minutes per run): COIL-Forward reached 0.06 at 20,000 steps, 0.16 at 25,000, 0.18 at
+# 20 to 25 minutes per run), measured before the defaults gained hindsight goals, settled
+# counterfactuals and change-rich model batches (not yet re-measured with them; on three objects
+# they lifted one seed from 0.16 to 0.48 at 35,000 steps, see the README): COIL-Forward reached 0.06 at 20,000 steps, 0.16 at 25,000, 0.18 at
 # 30,000 and 35,000 and 0.22 at 40,000, holding A in 18-33% of the steps, and still climbing (in
 # the episodes it fails it often carries A away from B, or never grabs it). Forward-Curiosity, same
 # budget and seed: 0.14 at its best (25,000 steps) and 0.06 at 40,000; it grabs A (up to 28% of
