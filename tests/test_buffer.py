@@ -181,6 +181,7 @@ def held_episodes(steps: int, seed: int):
         for i in range(length):
             t += 1
             nxt = fake_obs(t)
+            nxt["objects"][:, :3] = rng.normal(size=(3, 3))  # x, y, z: the partner is the nearest box
             nxt["objects"][:, 3] = 0.0
             if rng.random() < 0.3:
                 nxt["objects"][rng.integers(0, 3), 3] = 1.0
@@ -196,11 +197,12 @@ def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
     buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity), object_columns=columns)
     for obs, nxt, terminated, step in rows:
         buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
-    got = buf.next_held()
+    got = buf.hindsight()[:, 0]
     stored = buf.reward[: len(buf)].astype(int)  # the step each row holds
-    for row, step in enumerate(stored):  # a plain forward scan of the same episode, from this step on
-        expected = -1
-        for later in range(step, len(rows)):
+    for row, step in enumerate(stored):  # the box held now, else a plain forward scan of the same episode
+        flags = rows[step][0]["objects"][:, 3]
+        expected = int(flags.argmax()) if flags.any() else -1
+        for later in range(step, len(rows)) if expected < 0 else ():
             if episode[later] != episode[step]:
                 break
             flags = rows[later][1]["objects"][:, 3]
@@ -211,7 +213,81 @@ def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
     assert (got >= 0).mean() > 0.3  # the check above is not all -1
     if capacity > len(rows):  # rows added after the cached computation read -1 until the next one
         buf.add(rows[-1][1], np.zeros(2, np.float32), -1.0, fake_obs(10_000), False)
-        assert len(buf.next_held()) == len(buf) and buf.next_held()[-1] == -1
+        assert len(buf.hindsight()[:, 0]) == len(buf) and buf.hindsight()[:, 0][-1] == -1
+
+
+@pytest.mark.parametrize("capacity", [500, 137])
+def test_hindsight_partner_is_nearest_to_a_where_it_is_next_let_go(capacity):
+    columns, rows, episode = held_episodes(300, seed=capacity + 1)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity), object_columns=columns)
+    for obs, nxt, terminated, step in rows:
+        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    got = buf.hindsight()
+
+    def held(o):
+        flags = o["objects"][:, 3]
+        return int(flags.argmax()) if flags.any() else -1
+
+    for row, step in enumerate(buf.reward[: len(buf)].astype(int)):
+        later = [s for s in range(step, len(rows)) if episode[s] == episode[step]]
+        grabs = [s for s in later if held(rows[s][1]) >= 0]
+        a = held(rows[step][0]) if held(rows[step][0]) >= 0 else held(rows[grabs[0]][1]) if grabs else -1
+        expected = -1
+        for s in later:  # the first step from here that holds A and ends without it
+            if a >= 0 and held(rows[s][0]) == a and held(rows[s][1]) != a:
+                xy = rows[s][1]["objects"][:, :3]
+                d = ((xy - xy[a]) ** 2).sum(1)
+                d[a] = np.inf
+                expected = int(d.argmin())
+                break
+        assert got[row].tolist() == [a, expected], (row, step)
+    assert (got[:, 1] >= 0).mean() > 0.2
+
+
+def test_relabelling_with_partners_makes_the_partner_b():
+    columns, rows, _ = held_episodes(400, seed=6)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_partner=True), object_columns=columns)
+    for obs, nxt, terminated, step in rows:
+        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
+    hindsight = buf.hindsight()[batch.reward.numpy().astype(int)]
+    goal = batch.goal.numpy()
+    both = (hindsight >= 0).all(1)
+    np.testing.assert_array_equal(goal[both], hindsight[both])
+    assert both.mean() > 0.2 and (goal[:, 0] != goal[:, 1]).all()
+
+
+def test_hindsight_goals_of_stacking_box_name_the_box_the_next_held_one_lands_on():
+    """On the env's own episodes (a noisy pilot), the hindsight B of a row is the box on which its
+    A lands when next let go, by the env's own bookkeeping (``info["support"]``)."""
+    from coil.buffer import object_columns
+    from coil.envs.pilots import pilot_for
+
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=3000), object_columns=object_columns(env))
+    pilot, rng = pilot_for(env), np.random.default_rng(0)
+    obs, info = env.reset(seed=0)
+    landed = []  # per step: (held box before, held box after, support after)
+    for _ in range(3000):
+        action = np.clip(pilot(obs) + rng.normal(0, 0.3, 3), -1, 1).astype(np.float32)
+        next_obs, _, terminated, truncated, next_info = env.step(action)
+        buf.add(obs, action, 0.0, next_obs, terminated)
+        landed.append((info["held"], next_info["held"], next_info["support"].copy(), truncated or terminated))
+        obs, info = (env.reset()[0], {"held": -1}) if terminated or truncated else (next_obs, next_info)
+    hindsight = buf.hindsight()
+    checked = 0
+    for row in range(len(buf)):
+        a = hindsight[row, 0]
+        for step in range(row, len(buf)):  # A's next release in this episode
+            before, after, support, end = landed[step]
+            if before == a and after != a:
+                if support[a] >= 0:  # it landed on a box: that box is B
+                    assert hindsight[row, 1] == support[a], row
+                    checked += 1
+                break
+            if end:
+                break
+    assert checked > 100
 
 
 def test_relabelling_to_the_next_held_object_makes_it_a():
@@ -220,13 +296,13 @@ def test_relabelling_to_the_next_held_object_makes_it_a():
     for obs, nxt, terminated, step in rows:
         buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
     batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
-    a = buf.next_held()[batch.reward.numpy().astype(int)]  # rows are stored in step order here
+    a = buf.hindsight()[:, 0][batch.reward.numpy().astype(int)]  # rows are stored in step order here
     goal = batch.goal.numpy()
     np.testing.assert_array_equal(goal[a >= 0, 0], a[a >= 0])
     assert (goal[:, 0] != goal[:, 1]).all()
     assert len(np.unique(goal[a < 0], axis=0)) == 6  # no later grab: any pair
     with pytest.raises(ValueError, match="held"):
-        ReplayBuffer(3, 4, 2, 2).next_held()
+        ReplayBuffer(3, 4, 2, 2).hindsight()
 
 
 def test_sampling_an_empty_buffer_is_an_error():

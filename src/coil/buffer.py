@@ -65,7 +65,9 @@ def other_objects(a: np.ndarray, num_objects: int, rng: np.random.Generator) -> 
     return (a + rng.integers(1, num_objects, size=len(a))) % num_objects
 
 
-def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator, held: np.ndarray | None = None) -> np.ndarray:
+def relabel_goals(
+    goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator, held: np.ndarray | None = None, partner: np.ndarray | None = None
+) -> np.ndarray:
     """Goals (B, 2) with each row, with probability ``fraction``, replaced by a uniformly random
     ordered pair of distinct objects. A reward computed from the transition and its goal (every
     learned one) then teaches each goal from every transition, as hindsight relabelling does
@@ -73,13 +75,17 @@ def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.r
     With ``held`` (B,) (an object the agent acts on in each row, -1 for none: the one it holds, or
     the next one it will hold, see :meth:`ReplayBuffer.next_held`), a relabelled row with one gets
     it as A, and a random other object as B: the object the agent acts on is the likely first half
-    of an interaction, so carrying X onto Y teaches the goal (X, Y)."""
+    of an interaction, so carrying X onto Y teaches the goal (X, Y). With ``partner`` (B,) too (the
+    object each row's held one next ends up beside, -1 for none, see :meth:`ReplayBuffer.hindsight`),
+    such a row gets it as B instead of a random one."""
     goal = goal.copy()
     rows = rng.random(len(goal)) < fraction
     a = rng.integers(0, num_objects, size=len(goal))
     if held is not None:
         a = np.where(held >= 0, held, a)
     b = other_objects(a, num_objects, rng)
+    if held is not None and partner is not None:
+        b = np.where((held >= 0) & (partner >= 0) & (partner != a), partner, b)
     goal[rows] = np.stack([a, b], axis=1)[rows]
     return goal
 
@@ -239,28 +245,60 @@ class ReplayBuffer:
             & (self.next_agent[prev] == self.agent[cur]).all(axis=1)
         )
 
-    def next_held(self) -> np.ndarray:
-        """(size,) int64: for each stored row, the object held in its next state or, if none, the
-        next one held later in the same episode (-1 if none is, or the episode is still running
-        past the newest row). Needs a 'held' column. Cached: rows added since the last computation
-        read -1."""
+    def hindsight(self) -> np.ndarray:
+        """(size, 2) int64, hindsight goals for the stored rows: column 0 is the object held in a
+        row's state or, if none, the next one held (in its next state or later in the same
+        episode); column 1 is
+        the object nearest to it (x, y and the stack level z where there is one) in the next state of the step at which the cursor next lets
+        it go (a stacking puts it on that object). -1 where the episode holds nothing later, lets
+        nothing go, or is still running past the newest row. Needs a 'held' column (and 'x', 'y'
+        for column 1). Cached: rows added since the last computation read -1."""
         if self.held_column is None:
-            raise ValueError(f"next_held needs objects with a 'held' column, got {self.object_columns}")
-        held = self._cached("next_held", None, self._compute_next_held)
-        return held if len(held) == self.size else np.concatenate([held, np.full(self.size - len(held), -1)])
+            raise ValueError(f"hindsight goals need objects with a 'held' column, got {self.object_columns}")
+        goals = self._cached("hindsight", None, self._compute_hindsight)
+        return goals if len(goals) == self.size else np.concatenate([goals, np.full((self.size - len(goals), 2), -1)])
 
-    def _compute_next_held(self) -> np.ndarray:
+    def _compute_hindsight(self) -> np.ndarray:
         n = self.size
+        if n == 0:
+            return np.zeros((0, 2), dtype=np.int64)
         order = np.arange(n) if n < self.capacity else (self.pos + np.arange(n)) % self.capacity  # oldest first
-        flags = self.next_objects[order, :, self.held_column] > 0.5  # (n, N)
-        hold = np.where(flags.any(1), flags.argmax(1), -1)
+        rows = np.arange(n)
         episode = np.concatenate([[0], np.cumsum(~self._follows(order[:-1], order[1:]))])
-        at = np.where(hold >= 0, np.arange(n), n)
-        first = np.minimum.accumulate(at[::-1])[::-1]  # the first row at or after each one that holds something
-        same = first < n
-        same[same] = episode[first[same]] == episode[same]
-        result = np.empty(n, dtype=np.int64)
-        result[order] = np.where(same, hold[np.minimum(first, n - 1)], -1)
+
+        def first_from(mask: np.ndarray) -> np.ndarray:  # the first row at or after each where mask holds, in its episode (else n)
+            first = np.minimum.accumulate(np.where(mask, rows, n)[::-1])[::-1]
+            ok = first < n
+            ok[ok] = episode[first[ok]] == episode[ok]
+            return np.where(ok, first, n)
+
+        def which(flags: np.ndarray) -> np.ndarray:  # the held object of each row, -1 for none
+            return np.where(flags.any(1), flags.argmax(1), -1)
+
+        held_now = which(self.objects[order, :, self.held_column] > 0.5)
+        held_next = which(self.next_objects[order, :, self.held_column] > 0.5)
+        grab = first_from(held_next >= 0)
+        a = np.where(held_now >= 0, held_now, np.where(grab < n, held_next[np.minimum(grab, n - 1)], -1))
+        b = np.full(n, -1, dtype=np.int64)
+        if {"x", "y"} <= set(self.object_columns):
+            kept = self.next_objects[order, np.maximum(held_now, 0), self.held_column] > 0.5
+            release = np.flatnonzero((held_now >= 0) & ~kept)  # rows whose held object is let go
+            let_go = held_now[release]
+            position = [self.object_columns.index(c) for c in ("x", "y", "z") if c in self.object_columns]
+            xy = self.next_objects[order[release]][:, :, position]  # z too: a tower's boxes share x, y
+            distance = ((xy - xy[np.arange(len(release)), let_go][:, None]) ** 2).sum(-1)
+            distance[np.arange(len(release)), let_go] = np.inf
+            nearest = np.full(n, -1, dtype=np.int64)
+            nearest[release] = distance.argmin(1) if len(release) else nearest[release]
+            is_release = np.zeros(n, dtype=bool)
+            is_release[release] = True
+            after = first_from(is_release)  # the first release at or after each row
+            later = np.append(np.where(episode[1:] == episode[:-1], after[1:], n), n)  # ... strictly after
+            # A's release: the first at or after this row if A is held here, else the first after its grab
+            k = np.where(held_now >= 0, after, np.where(grab < n, later[np.minimum(grab, n - 1)], n))
+            b = np.where(k < n, nearest[np.minimum(k, n - 1)], -1)
+        result = np.empty((n, 2), dtype=np.int64)
+        result[order] = np.stack([a, b], axis=1)
         return result
 
     def sample_sequences(self, batch_size: int, steps: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, torch.Tensor]:
@@ -308,12 +346,14 @@ class ReplayBuffer:
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
             held = None
+            partner = None
             if self.config.relabel_next_held and self.held_column is not None:
-                held = self.next_held()[idx]
+                hindsight = self.hindsight()[idx]
+                held, partner = hindsight[:, 0], (hindsight[:, 1] if self.config.relabel_partner else None)
             elif self.config.relabel_held and self.held_column is not None:
                 flags = self.objects[idx, :, self.held_column] > 0.5  # (B, N)
                 held = np.where(flags.any(1), flags.argmax(1), -1)
-            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held)
+            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held, partner)
         return goal
 
     def _batch(self, idx: np.ndarray, goal: np.ndarray) -> Batch:

@@ -213,6 +213,12 @@ class BufferConfig:
         "with no later grab keep a random A (envs with a 'held' column; takes precedence over relabel_held)",
         choices=(True, False),
     )
+    relabel_partner: bool = param(
+        False,
+        "with relabel_next_held, B is the object nearest to that A (x, y) when the cursor next lets A go in the "
+        "episode (a stacking puts A on it), so every carry teaches the way to B too; otherwise a random other",
+        choices=(True, False),
+    )
 
     def __post_init__(self):
         validate(self)
