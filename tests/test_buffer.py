@@ -191,12 +191,18 @@ def held_episodes(steps: int, seed: int):
     return columns, rows[:steps], episode[:steps]
 
 
-@pytest.mark.parametrize("capacity", [500, 137])  # 137: the ring has wrapped, oldest rows overwritten
-def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
-    columns, rows, episode = held_episodes(300, seed=capacity)
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity), object_columns=columns)
+def held_buffer(steps: int, seed: int, capacity: int = 1000, **config):
+    """A buffer of :func:`held_episodes` (each row's reward is its step), with those episodes."""
+    columns, rows, episode = held_episodes(steps, seed)
+    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity, **config), object_columns=columns)
     for obs, nxt, terminated, step in rows:
         buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    return buf, rows, episode
+
+
+@pytest.mark.parametrize("capacity", [500, 137])  # 137: the ring has wrapped, oldest rows overwritten
+def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
+    buf, rows, episode = held_buffer(300, seed=capacity, capacity=capacity)
     got = buf.hindsight()[:, 0]
     stored = buf.reward[: len(buf)].astype(int)  # the step each row holds
     for row, step in enumerate(stored):  # the box held now, else a plain forward scan of the same episode
@@ -218,10 +224,7 @@ def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
 
 @pytest.mark.parametrize("capacity", [500, 137])
 def test_hindsight_partner_is_nearest_to_a_where_it_is_next_let_go(capacity):
-    columns, rows, episode = held_episodes(300, seed=capacity + 1)
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=capacity), object_columns=columns)
-    for obs, nxt, terminated, step in rows:
-        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    buf, rows, episode = held_buffer(300, seed=capacity + 1, capacity=capacity)
     got = buf.hindsight()
 
     def held(o):
@@ -245,10 +248,7 @@ def test_hindsight_partner_is_nearest_to_a_where_it_is_next_let_go(capacity):
 
 
 def test_relabelling_with_partners_makes_the_partner_b():
-    columns, rows, _ = held_episodes(400, seed=6)
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_partner=True), object_columns=columns)
-    for obs, nxt, terminated, step in rows:
-        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    buf, rows, _ = held_buffer(400, seed=6, relabel_partner=True)
     batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
     hindsight = buf.hindsight()[batch.reward.numpy().astype(int)]
     goal = batch.goal.numpy()
@@ -291,10 +291,7 @@ def test_hindsight_goals_of_stacking_box_name_the_box_the_next_held_one_lands_on
 
 
 def test_relabelling_to_the_next_held_object_makes_it_a():
-    columns, rows, _ = held_episodes(400, seed=5)
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_next_held=True), object_columns=columns)
-    for obs, nxt, terminated, step in rows:
-        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    buf, rows, _ = held_buffer(400, seed=5, relabel_next_held=True)
     batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
     a = buf.hindsight()[:, 0][batch.reward.numpy().astype(int)]  # rows are stored in step order here
     goal = batch.goal.numpy()
