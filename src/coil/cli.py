@@ -132,14 +132,15 @@ def run_label(train) -> str:
     return f"{train.method} ({train.env_id.split('/')[-1]}, {train.num_objects} objects{scale}{tuned})"
 
 
-def draw_curves(ax, run_dirs: list[Path]) -> None:
-    """Success rate against steps on ``ax``: per label (see :func:`run_label`), the mean over its
-    runs (seeds) and a band from the lowest to the highest."""
+def draw_curves(ax, run_dirs: list[Path], labels: list[str] | None = None) -> None:
+    """Success rate against steps on ``ax``: per label (``labels``, one per run, or else
+    :func:`run_label`), the mean over its runs (seeds) and a band from the lowest to the highest."""
     from coil.trainer import read_config, read_metrics
 
     curves = defaultdict(list)
-    for run_dir in run_dirs:
-        label, rows = run_label(read_config(run_dir).train), read_metrics(run_dir)
+    for i, run_dir in enumerate(run_dirs):
+        label = labels[i] if labels is not None else run_label(read_config(run_dir).train)
+        rows = read_metrics(run_dir)
         if rows:
             curves[label].append(([r["step"] for r in rows], [r["success_rate"] for r in rows]))
     for label, runs in sorted(curves.items()):
@@ -156,7 +157,7 @@ def draw_curves(ax, run_dirs: list[Path]) -> None:
     ax.legend(fontsize=8)
 
 
-def plot_runs(run_dirs: list[Path], png: Path) -> Path:
+def plot_runs(run_dirs: list[Path], png: Path, labels: list[str] | None = None) -> Path:
     """Success curves of runs (see :func:`draw_curves`) to a PNG."""
     import matplotlib
 
@@ -164,7 +165,7 @@ def plot_runs(run_dirs: list[Path], png: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    draw_curves(ax, run_dirs)
+    draw_curves(ax, run_dirs, labels)
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120)
