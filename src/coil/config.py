@@ -208,9 +208,10 @@ class BufferConfig:
     )
     relabel_next_held: bool = param(
         True,
-        "a relabelled transition gets as A the next object the cursor holds in the same episode (in this step's next "
-        "state or later; hindsight's 'future' goals), so every approach to a box teaches the way to it as A; rows "
-        "with no later grab keep a random A (envs with a 'held' column; takes precedence over relabel_held)",
+        "a relabelled transition gets as A the object the cursor holds in it or, if none, the next one it holds in "
+        "the same episode (hindsight's 'future' goals, ReplayBuffer.hindsight), so every approach to a box teaches "
+        "the way to it as A; rows with no later grab keep a random A (envs with a 'held' column; takes precedence "
+        "over relabel_held)",
         choices=(True, False),
     )
     relabel_partner: bool = param(
