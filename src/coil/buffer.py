@@ -73,7 +73,7 @@ def relabel_goals(
     learned one) then teaches each goal from every transition, as hindsight relabelling does
     (Andrychowicz et al. 2017): an accidental stacking of two other boxes becomes an example.
     With ``held`` (B,) (an object the agent acts on in each row, -1 for none: the one it holds, or
-    the next one it will hold, see :meth:`ReplayBuffer.next_held`), a relabelled row with one gets
+    the next one it will hold, see :meth:`ReplayBuffer.hindsight`), a relabelled row with one gets
     it as A, and a random other object as B: the object the agent acts on is the likely first half
     of an interaction, so carrying X onto Y teaches the goal (X, Y). With ``partner`` (B,) too (the
     object each row's held one next ends up beside, -1 for none, see :meth:`ReplayBuffer.hindsight`),
@@ -88,6 +88,12 @@ def relabel_goals(
         b = np.where((held >= 0) & (partner >= 0) & (partner != a), partner, b)
     goal[rows] = np.stack([a, b], axis=1)[rows]
     return goal
+
+
+def held_object(objects: np.ndarray, held_column: int) -> np.ndarray:
+    """The index of the held object in each of (T, N, D) object rows, -1 where none is held."""
+    flags = objects[:, :, held_column] > 0.5
+    return np.where(flags.any(1), flags.argmax(1), -1)
 
 
 def object_columns(env) -> tuple[str, ...]:
@@ -248,10 +254,10 @@ class ReplayBuffer:
     def hindsight(self) -> np.ndarray:
         """(size, 2) int64, hindsight goals for the stored rows: column 0 is the object held in a
         row's state or, if none, the next one held (in its next state or later in the same
-        episode); column 1 is
-        the object nearest to it (x, y and the stack level z where there is one) in the next state of the step at which the cursor next lets
-        it go (a stacking puts it on that object). -1 where the episode holds nothing later, lets
-        nothing go, or is still running past the newest row. Needs a 'held' column (and 'x', 'y'
+        episode); column 1 is the object nearest to it (x, y and the stack level z where there is
+        one) in the next state of the step at which the cursor next lets it go (a stacking puts it
+        on that object). -1 where the episode holds nothing later, lets nothing go, or is still
+        running past the newest row. Needs a 'held' column (and 'x', 'y'
         for column 1). Cached: rows added since the last computation read -1."""
         if self.held_column is None:
             raise ValueError(f"hindsight goals need objects with a 'held' column, got {self.object_columns}")
@@ -272,11 +278,8 @@ class ReplayBuffer:
             ok[ok] = episode[first[ok]] == episode[ok]
             return np.where(ok, first, n)
 
-        def which(flags: np.ndarray) -> np.ndarray:  # the held object of each row, -1 for none
-            return np.where(flags.any(1), flags.argmax(1), -1)
-
-        held_now = which(self.objects[order, :, self.held_column] > 0.5)
-        held_next = which(self.next_objects[order, :, self.held_column] > 0.5)
+        held_now = held_object(self.objects[order], self.held_column)
+        held_next = held_object(self.next_objects[order], self.held_column)
         grab = first_from(held_next >= 0)
         a = np.where(held_now >= 0, held_now, np.where(grab < n, held_next[np.minimum(grab, n - 1)], -1))
         b = np.full(n, -1, dtype=np.int64)
@@ -285,11 +288,11 @@ class ReplayBuffer:
             release = np.flatnonzero((held_now >= 0) & ~kept)  # rows whose held object is let go
             let_go = held_now[release]
             position = [self.object_columns.index(c) for c in ("x", "y", "z") if c in self.object_columns]
-            xy = self.next_objects[order[release]][:, :, position]  # z too: a tower's boxes share x, y
-            distance = ((xy - xy[np.arange(len(release)), let_go][:, None]) ** 2).sum(-1)
+            place = self.next_objects[order[release]][:, :, position]  # z too: a tower's boxes share x, y
+            distance = ((place - place[np.arange(len(release)), let_go][:, None]) ** 2).sum(-1)
             distance[np.arange(len(release)), let_go] = np.inf
             nearest = np.full(n, -1, dtype=np.int64)
-            nearest[release] = distance.argmin(1) if len(release) else nearest[release]
+            nearest[release] = distance.argmin(1)
             is_release = np.zeros(n, dtype=bool)
             is_release[release] = True
             after = first_from(is_release)  # the first release at or after each row
@@ -351,8 +354,7 @@ class ReplayBuffer:
                 hindsight = self.hindsight()[idx]
                 held, partner = hindsight[:, 0], (hindsight[:, 1] if self.config.relabel_partner else None)
             elif self.config.relabel_held and self.held_column is not None:
-                flags = self.objects[idx, :, self.held_column] > 0.5  # (B, N)
-                held = np.where(flags.any(1), flags.argmax(1), -1)
+                held = held_object(self.objects[idx], self.held_column)
             goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held, partner)
         return goal
 
