@@ -215,7 +215,7 @@ class BufferConfig:
         choices=(True, False),
     )
     relabel_partner: bool = param(
-        False,
+        True,
         "with relabel_next_held, B is the object nearest to that A (x, y, z) when the cursor next lets A go in the "
         "episode (a stacking puts A on it), so every carry teaches the way to B too; otherwise a random other",
         choices=(True, False),
