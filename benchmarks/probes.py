@@ -21,8 +21,9 @@ PROBES = [  # (record, label in the figure); each a single seed
     ("settle-change-s0", "settle + change batches (ninth session), s0"),
     ("hindsight-a-s0", "+ hindsight A (first A rule), s0"),
     ("hindsight-a-s1", "+ hindsight A (first A rule), s1"),
-    ("hindsight-ab-s0", "+ hindsight A and B (--buffer-relabel-partner), s0"),
-    ("hindsight-ab-s1", "+ hindsight A and B (--buffer-relabel-partner), s1"),
+    ("hindsight-ab-s0", "+ hindsight A and B (the defaults), s0"),
+    ("hindsight-ab-s1", "+ hindsight A and B (the defaults), s1"),
+    ("big-boxes-s1", "the defaults, boxes 1.5x as large (--object-scale 1.5), s1"),
 ]
 
 
