@@ -24,6 +24,7 @@ PROBES = [  # (record, label in the figure); each a single seed
     ("hindsight-ab-s0", "+ hindsight A and B (the defaults), s0"),
     ("hindsight-ab-s1", "+ hindsight A and B (the defaults), s1"),
     ("big-boxes-s1", "the defaults, boxes 1.5x as large (--object-scale 1.5), s1"),
+    ("hidden128-s1", "the defaults, layers 128 wide (--net-hidden 128), s1"),
 ]
 
 
