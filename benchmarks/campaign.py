@@ -1,19 +1,22 @@
 """A resumable campaign of ``coil train`` runs: every method, several seeds, two runs at a time.
 
 Shared by ``stacking_box.py`` and ``magnetic_blocks.py``. Each run is a run directory
-``benchmarks/results/<name>_runs/<N>obj-<method>-s<seed>/`` whose config.json, metrics.csv and
+``benchmarks/results/<stem>_runs/<N>obj-<method>-s<seed>/`` whose config.json, metrics.csv and
 checkpoint.pt are committed, so that a later session resumes it with ``coil train --resume``.
 Runs also save their replay buffer (buffer.pt, tens of MB, git-ignored): a session on the same work
 tree resumes exactly; without it the buffer refills from the current policy (a Stacking Box run
 resumed so scored 0.08 and 0.04 where its uninterrupted twin scored 0.20 and 0.18). Runs go ``--jobs`` at a time (one torch thread
 each) until they reach ``--steps`` or the deadline, when they stop at their last checkpoint.
-``--report`` only aggregates what exists into ``benchmarks/results/<name>.{csv,md,png}``.
+``--report`` only aggregates what exists into ``benchmarks/results/<stem>.{csv,md,png}``. The stem
+is the campaign's name, or ``<name>_x<S>`` for a campaign at ``--object-scale S`` (objects S times
+the env's default size: its own runs, table and figure).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import signal
 import subprocess
@@ -33,15 +36,20 @@ BASELINES = ("sparse-gt", "forward-curiosity", "sid", "rnd")
 
 @dataclass(frozen=True)
 class Campaign:
-    name: str  # results go to benchmarks/results/<name>.* and <name>_runs/
+    name: str  # the script benchmarks/<name>.py; results go to benchmarks/results/<stem>.* and <stem>_runs/
     env_id: str
     title: str
     coil_methods: tuple[str, ...] = ("coil-forward", "coil-sf")
     baselines: tuple[str, ...] = BASELINES
+    object_scale: float = 1.0  # every run's --object-scale
+
+    @property
+    def stem(self) -> str:
+        return self.name if self.object_scale == 1.0 else f"{self.name}_x{self.object_scale:g}"
 
     @property
     def runs(self) -> Path:
-        return RESULTS / f"{self.name}_runs"
+        return RESULTS / f"{self.stem}_runs"
 
     def run_dir(self, n: int, method: str, seed: int) -> Path:
         return self.runs / f"{n}obj-{method}-s{seed}"
@@ -67,7 +75,8 @@ class Campaign:
             return coil + ["--resume", str(path), "--quiet"]
         return coil + [
             self.env_id, "--method", method, "--num-objects", str(n), "--seed", str(seed), "--steps", str(steps),
-            "--eval-every", str(eval_every), "--threads", "1", "--save-buffer", "true", "--out", str(path), "--quiet",
+            "--eval-every", str(eval_every), "--object-scale", f"{self.object_scale:g}", "--threads", "1", "--save-buffer", "true",
+            "--out", str(path), "--quiet",
         ]  # fmt: skip
 
 
@@ -123,7 +132,7 @@ def report(campaign: Campaign) -> None:
     if not rows:
         print("no runs yet")
         return
-    with (RESULTS / f"{campaign.name}.csv").open("w", newline="") as f:
+    with (RESULTS / f"{campaign.stem}.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -142,13 +151,15 @@ def report(campaign: Campaign) -> None:
         lines.append(
             f"| {n} | {method} | {len(seeds)} | {steps} | {np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f}) | {np.mean(bests):.2f} |"
         )
-    (RESULTS / f"{campaign.name}.md").write_text(
-        f"{campaign.title}, evaluation success rate (50 episodes, deterministic policy, random goals).\n"
-        f"Produced by `python benchmarks/{campaign.name}.py`.\n\n" + "\n".join(lines) + "\n"
+    scale = "" if campaign.object_scale == 1.0 else f" --object-scale {campaign.object_scale:g}"
+    size = "" if campaign.object_scale == 1.0 else f", objects {campaign.object_scale:g} times the default size"
+    (RESULTS / f"{campaign.stem}.md").write_text(
+        f"{campaign.title}{size}, evaluation success rate (50 episodes, deterministic policy, random goals).\n"
+        f"Produced by `python benchmarks/{campaign.name}.py{scale}`.\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))
     # one curve per method and number of objects: mean over seeds, band from lowest to highest
-    plot_runs(runs, RESULTS / f"{campaign.name}.png")
+    plot_runs(runs, RESULTS / f"{campaign.stem}.png")
 
 
 def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -> None:
@@ -160,8 +171,10 @@ def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -
     parser.add_argument("--baseline-seeds", type=int, default=2)
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (at most the cores)")
     parser.add_argument("--minutes", type=float, default=150.0, help="stop every run at its last checkpoint after this long")
+    parser.add_argument("--object-scale", type=float, default=campaign.object_scale, help="object size relative to the env's default (its own runs and results)")
     parser.add_argument("--report", action="store_true", help="only aggregate the existing runs")
     args = parser.parse_args()
+    campaign = dataclasses.replace(campaign, object_scale=args.object_scale)
     if not args.report:
         jobs = campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds)
         run_all(campaign, jobs, args.steps, args.eval_every, args.jobs, time.time() + 60 * args.minutes)
