@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -92,41 +92,68 @@ plt.show()
 # with the exact counterfactual reward (`"oracle"`) and whether A is held (`"held_a"`) per step;
 # `pilot_policy(env)` is the pilot as the batched policy of the TD target.
 
+# %% [markdown]
+# The discount $\gamma$ of $\Psi_A$ sets how far ahead it looks. We learn it twice: with 0.9 (a
+# horizon of about ten steps) and with 0.5, coil's default, under which A's next state weighs as
+# much as all later ones together.
+
 # %%
 env = gym.make("coil/StackingBox-v0", num_objects=3)
 buffer = pilot_play(env, STEPS, seed=0, pilot_fraction=1.0, oracle_samples=4)
 rng = np.random.default_rng(0)
 _, dims = observation_dims(env.observation_space)
-coil_sf = make_reward("coil-sf", dims, 3, buffer, pilot_policy(env), NetConfig(), RewardConfig(normalize=False, lr=1e-3))
-losses = [float(coil_sf.update(buffer.sample(128, rng))["model_loss"]) for _ in range(UPDATES)]
+coil_sf, losses = {}, {}
+for sf_gamma in (0.9, 0.5):
+    config = RewardConfig(normalize=False, lr=1e-3, sf_gamma=sf_gamma)
+    coil_sf[sf_gamma] = make_reward("coil-sf", dims, 3, buffer, pilot_policy(env), NetConfig(), config)
+    losses[sf_gamma] = [float(coil_sf[sf_gamma].update(buffer.sample(128, rng))["model_loss"]) for _ in range(UPDATES)]
 plt.figure(figsize=(5, 2.5))
-plt.semilogy(losses)
+for sf_gamma, curve in losses.items():
+    plt.semilogy(curve, label=f"sf_gamma = {sf_gamma}")
 plt.xlabel("gradient step")
 plt.ylabel("TD loss of Psi_A")
+plt.legend()
 plt.show()
 
 # %% [markdown]
-# ## What COIL-SF rewards
+# ## What COIL-SF rewards, and why the discount matters
 #
 # Under the stacking policy, moving B changes A's whole future as soon as A is held: the pilot
-# would carry A somewhere else. So COIL-SF already rewards holding A, the first half of the skill,
-# before anything touches B. That is the curriculum that makes the interaction learnable.
+# would carry A somewhere else. With a long horizon COIL-SF therefore rewards holding A, before
+# anything touches B. With a short one it rewards mostly what B's position changes *soon*: A
+# resting on B (a B moved away drops it) and the last steps of the carry. The rewards of the two
+# discounts have different scales, so compare each one's ratio of "A held" to "otherwise", and its
+# rank correlation with the exact one-step counterfactual reward.
 #
-# With the full budget (run without `COIL_SMOKE`: 20,000 transitions, 4,000 updates, about a
-# minute) we measured a mean reward of about 230 while A is held against 48 otherwise; the smoke
-# budget is far too small to show the difference. The rank correlation with the *one-step* exact
-# reward stays near zero: COIL-SF answers a different, longer-term question.
+# With the full budget (run without `COIL_SMOKE`: 20,000 transitions, 4,000 updates per discount,
+# about four minutes) we measured:
+#
+# | sf_gamma | mean reward, A held | mean reward, otherwise | rank correlation with the one-step exact reward |
+# |---|---|---|---|
+# | 0.9 | 225 | 107 | 0.18 |
+# | 0.5 | 1.5 | 3.17 | 0.62 |
+#
+# The smoke budget is far too small to show the difference. Holding A is half of the skill, so a
+# reward for it looks like a curriculum; in training it was a trap: on Stacking Box with boxes 1.5
+# times as large (`benchmarks/stacking_box.py --object-scale 1.5`, seed 0) the policy of
+# `sf_gamma` 0.9 held A in 24-47% of the steps from 20,000 steps on and put it on B in at most 20% of
+# the evaluation episodes up to 105,000 steps; with 0.5 it scored 0.16-0.28 from 15,000 steps and
+# 0.44 at 40,000. The discount is not in the paper; `--reward-sf-gamma` sets it.
 
 # %%
 batch = buffer.sample(len(buffer), np.random.default_rng(1))
-r = coil_sf(batch).numpy()
 held_a = batch.extras["held_a"].numpy()
 exact = batch.extras["oracle"].numpy()
-print("mean COIL-SF reward while A is held:", round(float(r[held_a].mean()), 3))
-print("mean COIL-SF reward otherwise:      ", round(float(r[~held_a].mean()), 3))
-print("rank correlation with the one-step exact reward:", round(spearman(r, exact), 2))
-fig, ax = plt.subplots(figsize=(5, 3))
-ax.hist([r[~held_a], r[held_a]], bins=40, label=["A not held", "A held"], log=True)
-ax.set_xlabel("COIL-SF reward")
-ax.legend()
+rewards = {sf_gamma: reward(batch).numpy() for sf_gamma, reward in coil_sf.items()}
+for sf_gamma, r in rewards.items():
+    print(
+        f"sf_gamma {sf_gamma}: mean reward while A is held {r[held_a].mean():.3g}, otherwise {r[~held_a].mean():.3g},",
+        f"rank correlation with the one-step exact reward {spearman(r, exact):.2f}",
+    )
+fig, axes = plt.subplots(1, 2, figsize=(9, 3))
+for ax, (sf_gamma, r) in zip(axes, rewards.items()):
+    ax.hist([r[~held_a], r[held_a]], bins=40, label=["A not held", "A held"], log=True)
+    ax.set_xlabel(f"COIL-SF reward, sf_gamma = {sf_gamma}")
+    ax.legend()
+plt.tight_layout()
 plt.show()

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -126,12 +128,12 @@ plt.show()
 #
 # | label | exact one-step | COIL-Forward | COIL-SF |
 # |---|---:|---:|---:|
-# | No-Event | 0.010 | 0.19 | 0.32 |
-# | Grab-A | 0.32 | 0.59 | 0.80 |
-# | Grab-B | 0 | 0.01 | 0 |
+# | No-Event | 0.010 | 0.23 | 0.53 |
+# | Grab-A | 0.32 | 0.57 | 0.72 |
+# | Grab-B | 0 | 0.02 | 0 |
 # | Connect-AB | 1.0 | 1.0 | 1.0 |
-# | Connect-AX | 0.011 | 0.61 | 0.66 |
-# | Connect-BX | 0.010 | 0.23 | 0.79 |
+# | Connect-AX | 0.011 | 0.59 | 0.57 |
+# | Connect-BX | 0.010 | 0.18 | 0.77 |
 #
 # - **Grab-B is 0** by coil's rule, not by learning: a B the agent holds, or grabs at this step,
 #   is never moved in the counterfactual (it moves with the agent; moving it would intervene on the
@@ -143,9 +145,13 @@ plt.show()
 # - **COIL-Forward** learns that one-step quantity and ranks Connect-AB first, with a blurrier
 #   picture: its model has to guess, from data, where magnetism would have acted.
 # - **COIL-SF** asks whether B changes A's *future* under the policy. Under the pilot, which
-#   always heads for B, it does almost everywhere: holding A (0.83) nearly as much as touching B,
+#   always heads for B, it does almost everywhere: holding A (0.72) nearly as much as touching B,
 #   and even after A has connected to the wrong block, because the pilot then carries the wrong
-#   compound to B. The paper's Table 1 comes from a *trained* agent's own policy, for which the
+#   compound to B. With coil's default discount of 0.5 (tutorial 4) the differences it measures are
+#   small (mean rewards 0.04-0.07 here), so its own errors weigh more: No-Event scores 0.53. With
+#   `RewardConfig(sf_gamma=0.9)` we measured No-Event 0.32, Grab-A 0.80, Connect-AX 0.66 and
+#   Connect-BX 0.79: a sharper table here, but on Stacking Box that discount paid holding A so well
+#   that training learned to hold it (tutorial 4). The paper's Table 1 comes from a *trained* agent's own policy, for which the
 #   wrong connections scored low (0.03 and 0.10); under this stand-in policy they do not. Which
 #   states a successor-feature reward favours depends on the policy it is learned under: that is
 #   the price, and the point, of rewarding long-term dependence.

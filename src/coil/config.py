@@ -258,7 +258,15 @@ class RewardConfig:
         1.0,
     )
     change_quantile: float = param(0.995, "the quantile of the change score above which a (transition, object) pair is a largest change", 0.0, 1.0)
-    sf_gamma: float = param(0.9, "discount of the successor features (eq. 4)", 0.0, 0.9999)
+    sf_gamma: float = param(
+        0.5,
+        "discount of the successor features (eq. 4; the paper gives none). At 0.5 A's next state weighs as much as "
+        "all later ones; at 0.9 the counterfactual difference is mostly where the current policy would take A later, "
+        "so holding A pays whether or not it ends on B (Stacking Box, boxes 1.5x, seed 0, 15k-35k steps: success "
+        "0.02-0.12 at 0.9, 0.16-0.28 at 0.5)",
+        0.0,
+        0.9999,
+    )
     tau: float = param(0.005, "Polyak rate of the successor features' target network", 0.0, 1.0)
     normalize: bool = param(True, "divide intrinsic rewards by their running root-mean-square", choices=(True, False))
     norm_momentum: float = param(0.01, "update rate of that running estimate", 0.0, 1.0)
