@@ -7,7 +7,10 @@ fitted on a training set with SAC's (untrained) policy for the successor feature
 Spearman rank correlation between its reward and the oracle's is measured on held-out
 transitions, over all of them and separately on the transitions where A is put on B. Usage::
 
-    python benchmarks/reward_vs_oracle.py [--train 20000] [--test 5000] [--updates 3000]
+    python benchmarks/reward_vs_oracle.py [--train 20000] [--test 5000] [--updates 3000] [--sf-gamma G]
+
+Writes ``benchmarks/results/reward_vs_oracle.json`` (``reward_vs_oracle_sfG.json`` for a discount of
+the successor features other than the default).
 """
 
 from __future__ import annotations
@@ -40,9 +43,10 @@ def main() -> None:
     parser.add_argument("--test", type=int, default=5_000, help="held-out transitions")
     parser.add_argument("--updates", type=int, default=3_000, help="gradient steps of each reward's model")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sf-gamma", type=float, default=RewardConfig.sf_gamma, help="discount of the successor features (COIL-SF, SID)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    config = RewardConfig(normalize=False)
+    config = RewardConfig(normalize=False, sf_gamma=args.sf_gamma)
     train, test = collect(args.train, args.seed, config.counterfactuals), collect(args.test, args.seed + 1, config.counterfactuals)
     env = gym.make("coil/StackingBox-v0", num_objects=3)
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(), seed=args.seed)
@@ -61,14 +65,15 @@ def main() -> None:
         }
         print(method, results[method], flush=True)
     out = {
-        "command": f"python benchmarks/reward_vs_oracle.py --train {args.train} --test {args.test} --updates {args.updates} --seed {args.seed}",
+        "command": f"python benchmarks/reward_vs_oracle.py --train {args.train} --test {args.test} --updates {args.updates} --seed {args.seed} --sf-gamma {args.sf_gamma:g}",
         "held_out_transitions": len(test),
         "stacking_transitions_held_out": int(stacked.sum()),
         "oracle_mean_reward_stacking_over_other": round(float(oracle[stacked].mean() / max(oracle[~stacked].mean(), 1e-12)), 2),
         "rewards": results,
     }
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "reward_vs_oracle.json").write_text(json.dumps(out, indent=2) + "\n")
+    name = "reward_vs_oracle" + ("" if args.sf_gamma == RewardConfig.sf_gamma else f"_sf{args.sf_gamma:g}")
+    (RESULTS / f"{name}.json").write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=2))
 
 
