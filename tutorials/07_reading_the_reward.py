@@ -147,11 +147,11 @@ plt.show()
 # - **COIL-SF** asks whether B changes A's *future* under the policy. Under the pilot, which
 #   always heads for B, it does almost everywhere: holding A (0.72) nearly as much as touching B,
 #   and even after A has connected to the wrong block, because the pilot then carries the wrong
-#   compound to B. With coil's default discount of 0.5 (tutorial 4) the differences it measures are
-#   small (mean rewards 0.04-0.07 here), so its own errors weigh more: No-Event scores 0.53. With
-#   `RewardConfig(sf_gamma=0.9)` we measured No-Event 0.32, Grab-A 0.80, Connect-AX 0.66 and
-#   Connect-BX 0.79: a sharper table here, but on Stacking Box that discount paid holding A so well
-#   that training learned to hold it (tutorial 4). The paper's Table 1 comes from a *trained* agent's own policy, for which the
+#   compound to B. At coil's default discount of 0.5 (tutorial 4) the differences it measures are
+#   small (mean rewards 0.04-0.07 here) and No-Event scores 0.53. Before the default changed from
+#   0.9, this table read No-Event 0.32, Grab-A 0.80, Connect-AX 0.66 and Connect-BX 0.79: sharper
+#   here, but on Stacking Box that discount paid holding A so well that training learned to hold
+#   it (tutorial 4). The paper's Table 1 comes from a *trained* agent's own policy, for which the
 #   wrong connections scored low (0.03 and 0.10); under this stand-in policy they do not. Which
 #   states a successor-feature reward favours depends on the policy it is learned under: that is
 #   the price, and the point, of rewarding long-term dependence.
