@@ -7,7 +7,8 @@ Runs also save their replay buffer (buffer.pt, tens of MB, git-ignored): a sessi
 tree resumes exactly; without it the buffer refills from the current policy (a Stacking Box run
 resumed so scored 0.08 and 0.04 where its uninterrupted twin scored 0.20 and 0.18). Runs go ``--jobs`` at a time (one torch thread
 each) until they reach ``--steps`` or the deadline, when they stop at their last checkpoint.
-``--report`` only aggregates what exists into ``benchmarks/results/<stem>.{csv,md,png}``. The stem
+``--report`` only aggregates what exists into ``benchmarks/results/<stem>.{csv,md,png}`` (and
+evaluates each finished run once more with sampled actions, cached in its ``eval_stochastic.json``). The stem
 is the campaign's name, or ``<name>_x<S>`` for a campaign at ``--object-scale S`` (objects S times
 the env's default size: its own runs, table and figure).
 """
@@ -111,11 +112,28 @@ def run_all(campaign: Campaign, jobs, steps: int, eval_every: int, workers: int,
         print(f"stopped {campaign.run_dir(*job).name} at step {last_step(campaign.run_dir(*job))}", flush=True)
 
 
+def sampled_success(path: Path) -> float | None:
+    """A finished run's final success rate with actions sampled from its policy instead of its mean
+    (``coil eval --stochastic``, the training evaluation's 50 episodes), cached in the run directory
+    as ``eval_stochastic.json`` for the checkpoint's step; None for a run not yet at its last step."""
+    config = json.loads((path / "config.json").read_text())["train"]
+    if last_step(path) < config["steps"]:
+        return None
+    cache = path / "eval_stochastic.json"
+    if cache.exists() and json.loads(cache.read_text())["step"] == config["steps"]:
+        return json.loads(cache.read_text())["success_rate"]
+    out = subprocess.run([sys.executable, "-m", "coil.cli", "eval", str(path), "--stochastic"], capture_output=True, text=True, check=True).stdout
+    cache.write_text(out)
+    return json.loads(out)["success_rate"]
+
+
 def report(campaign: Campaign) -> None:
     runs = sorted(p for p in campaign.runs.glob("*obj-*-s*") if (p / "metrics.csv").exists())
-    rows = []
+    rows, sampled = [], defaultdict(list)  # sampled: (objects, method) -> finished seeds' sampled-action success
     for path in runs:
         config = json.loads((path / "config.json").read_text())["train"]
+        if (x := sampled_success(path)) is not None:
+            sampled[(config["num_objects"], config["method"])].append(x)
         for r in csv.DictReader((path / "metrics.csv").open()):
             rows.append(
                 {
@@ -141,20 +159,23 @@ def report(campaign: Campaign) -> None:
     for r in rows:
         curves[(r["objects"], r["method"])][r["seed"]].append((r["step"], r["success_rate"]))
     lines = [
-        "| objects | method | seeds | steps (each seed) | final success (mean, min-max) | best success (mean) |",
-        "|---|---|---|---|---|---|",
+        "| objects | method | seeds | steps (each seed) | final success (mean, min-max) | best success (mean) | final, sampled actions (finished seeds) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for (n, method), seeds in sorted(curves.items()):
         finals = [c[-1][1] for c in seeds.values()]
         bests = [max(s for _, s in c) for c in seeds.values()]
         steps = ", ".join(f"{c[-1][0]:,}" for c in seeds.values())
+        done = sampled[(n, method)]
+        mean_sampled = f"{np.mean(done):.2f} ({len(done)})" if done else "-"
         lines.append(
-            f"| {n} | {method} | {len(seeds)} | {steps} | {np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f}) | {np.mean(bests):.2f} |"
+            f"| {n} | {method} | {len(seeds)} | {steps} | {np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f}) | {np.mean(bests):.2f} | {mean_sampled} |"
         )
     scale = "" if campaign.object_scale == 1.0 else f" --object-scale {campaign.object_scale:g}"
     size = "" if campaign.object_scale == 1.0 else f", objects {campaign.object_scale:g} times the default size"
     (RESULTS / f"{campaign.stem}.md").write_text(
-        f"{campaign.title}{size}, evaluation success rate (50 episodes, deterministic policy, random goals).\n"
+        f"{campaign.title}{size}, evaluation success rate (50 episodes, deterministic policy, random goals);\n"
+        "the last column evaluates each finished seed's final checkpoint with actions sampled from its policy.\n"
         f"Produced by `python benchmarks/{campaign.name}.py{scale}`.\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))

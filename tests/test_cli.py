@@ -78,6 +78,9 @@ def test_train_eval_plot_round_trip(tmp_path, capsys):
     assert main(["eval", str(run), "--episodes", "2", "--num-objects", "5"]) == 0
     evaluated = json.loads(capsys.readouterr().out)
     assert evaluated["num_objects"] == 5 and 0.0 <= evaluated["success_rate"] <= 1.0  # same weights, more objects
+    assert evaluated["policy"] == "deterministic"
+    assert main(["eval", str(run), "--episodes", "1", "--stochastic"]) == 0
+    assert json.loads(capsys.readouterr().out)["policy"] == "stochastic"
 
     png = tmp_path / "curves.png"
     assert main(["plot", str(run), str(run), "--out", str(png)]) == 0

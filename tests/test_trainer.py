@@ -14,7 +14,8 @@ import torch
 import coil
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, load_checkpoint, near_distance, read_config, reset_near, train
+from coil.sac import SAC
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_checkpoint, make_env, near_distance, read_config, reset_near, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -40,6 +41,20 @@ def test_a_run_writes_its_config_metrics_and_checkpoint(tmp_path):
     assert read_config(run) == tiny(run)  # config.json round-trips exactly
     state = load_checkpoint(run / CHECKPOINT)
     assert state["step"] == 240 and state["agent"]["updates"] == 240 - 60
+
+
+def test_evaluation_takes_the_policys_mean_action_unless_asked_to_sample():
+    config = tiny("unused")
+    env = make_env(config.train)
+    agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=0)
+    taken = []
+    act = agent.act
+    agent.act = lambda obs, **kwargs: taken.append((obs, act(obs, **kwargs))) or taken[-1][1]
+    evaluate(agent, env, episodes=1)
+    assert all(np.array_equal(a, act(o, deterministic=True)) for o, a in taken)
+    taken.clear()
+    evaluate(agent, env, episodes=1, deterministic=False)
+    assert not any(np.allclose(a, act(o, deterministic=True), atol=1e-3) for o, a in taken)
 
 
 @pytest.mark.parametrize("method", ["coil-sf", "sparse-gt", "rnd", "oracle"])

@@ -113,7 +113,7 @@ def eval_command(args: argparse.Namespace) -> dict:
     agent, config, step = load_agent(Path(args.run_dir))
     torch.set_num_threads(config.train.threads)
     env = make_env(config.train, args.num_objects, args.object_scale)
-    result = evaluate(agent, env, args.episodes)
+    result = evaluate(agent, env, args.episodes, deterministic=not args.stochastic)
     return {
         "run": str(args.run_dir),
         "step": step,
@@ -121,6 +121,7 @@ def eval_command(args: argparse.Namespace) -> dict:
         "num_objects": args.num_objects or config.train.num_objects,
         "object_scale": args.object_scale or config.train.object_scale,
         "episodes": args.episodes,
+        "policy": "stochastic" if args.stochastic else "deterministic",
         **result,
     }
 
@@ -252,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-objects", type=int, default=None, help="evaluate on this many objects instead")
     p.add_argument("--object-scale", type=float, default=None, help="evaluate on objects of this size instead")
     p.add_argument("--episodes", type=int, default=50, help="evaluation episodes")
+    p.add_argument("--stochastic", action="store_true", help="sample actions from the policy instead of taking its mean (training's evaluations take the mean)")
     p.set_defaults(handler=eval_command)
 
     p = sub.add_parser("plot", help="draw success curves of runs (mean and spread over seeds) to PNG")

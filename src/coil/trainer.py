@@ -47,17 +47,18 @@ def make_env(train, num_objects: int | None = None, object_scale: float | None =
     return gym.make(train.env_id, **kwargs)
 
 
-def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = 10_000) -> dict[str, float]:
-    """Deterministic policy on ``episodes`` episodes with random goals (the same ones every time):
-    an episode succeeds if the goal interaction happens at any step. Also the fractions of steps
-    in interaction and holding A (the first half of every skill, a sign of progress)."""
+def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = 10_000, deterministic: bool = True) -> dict[str, float]:
+    """The deterministic policy (the mean action; ``deterministic=False``: actions sampled from the
+    policy) on ``episodes`` episodes with random goals (the same ones every time): an episode
+    succeeds if the goal interaction happens at any step. Also the fractions of steps in
+    interaction and holding A (the first half of every skill, a sign of progress)."""
     successes, in_interaction, holding_a, steps = 0, 0, 0, 0
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
         done, hit = False, False
         while not done:
             goal_a = int(obs["goal"][0]) if isinstance(obs, dict) else None
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=deterministic))
             success = bool(info.get("is_success", False))
             hit |= success
             in_interaction += success

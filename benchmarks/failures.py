@@ -1,0 +1,103 @@
+"""Diagnostic: how do a Stacking Box run's failed evaluation episodes fail?
+
+Plays the run's deterministic policy on the episodes :func:`coil.trainer.evaluate` uses (the same
+seeds and goals, so its success rate is the run's evaluation at that checkpoint) and sorts every
+episode by how far it got:
+
+- **success**: A rested directly on B at some step;
+- **A never picked up** (held, or grabbed and stacked within one step), split by the last step: the cursor holds another box, or holds nothing;
+- **A picked up, never on B**, split by where A went: onto another box (the wrong box) or never onto any.
+
+For each failure it also says whether the episode ended *stuck*: the cursor moved less than 0.05
+world units over its last 20 steps (the deterministic policy at a fixed point, typically pressing
+against a wall or a held box against a wall). It prints a Markdown table, one row per class, with
+the median step of the first grab of A and of the first success where they exist, then each failed
+episode's seed, whether the cursor ended at a wall and its distance from A. Usage::
+
+    python benchmarks/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic]
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coil.trainer import load_agent, make_env
+
+STUCK_STEPS, STUCK_DISTANCE = 20, 0.05
+
+
+def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
+    """One episode of the policy (its mean action, or sampled) from ``env.reset(seed=seed)``: its
+    class, whether it ended stuck, and the first steps at which A was held and A rested on B (None
+    if never)."""
+    obs, info = env.reset(seed=seed)
+    a, b = (int(g) for g in obs["goal"])
+    first_grab = first_success = None
+    wrong_box, cursor, done, t = False, [obs["agent"][:2].copy()], False, 0
+    support = int(info["support"][a])  # what A rests on (-1: the floor)
+    while not done:
+        obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=deterministic))
+        t += 1
+        cursor.append(obs["agent"][:2].copy())
+        # picked up: held after the step, or grabbed and stacked within it (then let go at once)
+        if (info["held"] == a or int(info["support"][a]) not in (-1, support)) and first_grab is None:
+            first_grab = t
+        support = int(info["support"][a])
+        if info["is_success"] and first_success is None:
+            first_success = t
+        wrong_box |= int(info["support"][a]) not in (-1, b)
+        done = terminated or truncated
+    path = np.asarray(cursor[-STUCK_STEPS - 1 :])
+    stuck = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) < STUCK_DISTANCE
+    if first_success is not None:
+        kind = "success"
+    elif first_grab is None:
+        kind = "A never picked up, cursor ends holding another box" if info["held"] >= 0 else "A never picked up, cursor ends holding nothing"
+    else:
+        kind = "A picked up, put on another box" if wrong_box else "A picked up, never put on a box"
+    to_a = float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())  # Chebyshev distance cursor-A at the end
+    at_wall = bool(np.abs(obs["agent"][:2]).max() > env.unwrapped.arena_half - 0.15)
+    return {"seed": seed, "kind": kind, "stuck": stuck and kind != "success", "first_grab": first_grab, "first_success": first_success, "to_a": to_a, "at_wall": at_wall}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default: the run's own eval_episodes)")
+    parser.add_argument("--object-scale", type=float, default=None, help="box size (default: the run's own)")
+    parser.add_argument("--stochastic", action="store_true", help="sample the policy's actions instead of taking its mean")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    agent, config, step = load_agent(args.run)
+    if config.train.env_id != "coil/StackingBox-v0":
+        raise SystemExit(f"{args.run} is a {config.train.env_id} run; this diagnostic reads Stacking Box runs")
+    env = make_env(config.train, object_scale=args.object_scale)
+    episodes = config.train.eval_episodes if args.episodes is None else args.episodes
+    results = [classify(agent, env, 10_000 + k, not args.stochastic) for k in range(episodes)]  # evaluate()'s seeds
+    kinds = Counter(r["kind"] for r in results)
+    policy = "sampled actions" if args.stochastic else "deterministic policy"
+    print(f"{args.run}: step {step}, {episodes} evaluation episodes, {policy}, success {kinds['success'] / episodes:.2f}")
+    print("| outcome | episodes | of which stuck at the end | median step A first picked up | median step of first success |")
+    print("|---|---|---|---|---|")
+    order = ("success", "A never picked up, cursor ends holding nothing", "A never picked up, cursor ends holding another box", "A picked up, never put on a box", "A picked up, put on another box")
+    for kind in order:
+        rows = [r for r in results if r["kind"] == kind]
+        if not rows:
+            continue
+        grabs = [r["first_grab"] for r in rows if r["first_grab"] is not None]
+        wins = [r["first_success"] for r in rows if r["first_success"] is not None]
+        median = lambda xs: f"{np.median(xs):.0f}" if xs else "-"  # noqa: E731
+        print(f"| {kind} | {len(rows)} | {sum(r['stuck'] for r in rows)} | {median(grabs)} | {median(wins)} |")
+    print("\nfailed episodes (seed: outcome, at the end: stuck or moving, cursor at a wall or not, Chebyshev distance cursor-A):")
+    for r in results:
+        if r["kind"] != "success":
+            print(f"  {r['seed']}: {r['kind']}, {'stuck' if r['stuck'] else 'moving'}, {'at a wall' if r['at_wall'] else 'off the walls'}, {r['to_a']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
