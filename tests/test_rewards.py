@@ -22,6 +22,7 @@ from coil.rewards import (
     intervene,
     make_reward,
     oracle_reward,
+    oracle_table,
     pilot_play,
     prediction_error,
     sf_td_target,
@@ -205,6 +206,43 @@ def test_oracle_is_positive_when_a_rests_on_b_and_exactly_zero_when_they_are_apa
     state = env.get_state()
     next_obs = env.step(idle)[0]
     assert oracle_reward(scratch, state, idle, next_obs, 0, 2, elsewhere) == 0.0
+
+
+def test_the_oracle_table_pays_only_the_pair_that_interacts_and_only_that_way_round():
+    """A (box 0) rests on B (box 1), box 2 stands alone, every counterfactual state of B is far
+    from all three: only the goal (0, 1) changes A's next state (A falls a level); moving the top
+    box does not move the one under it, and box 2 takes part in nothing."""
+    from coil.buffer import ReplayBuffer, object_columns
+
+    env, obs = stacked_pair_env()
+    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    far = {**obs, "objects": np.array([[2.0, 2.0, 0, 0, 0, 0], [-2.0, 2.0, 0, 0, 0, 0], [2.0, -2.0, 0, 0, 0, 0]], dtype=np.float32)}
+    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=4), object_columns=object_columns(env))
+    buffer.add(far, np.zeros(3, dtype=np.float32), 0.0, far, False)  # the only states the intervention can draw
+    idle = np.array([0.0, 0.0, -1.0], dtype=np.float32)
+    state = env.get_state()
+    next_obs = env.step(idle)[0]
+    table = oracle_table(scratch, buffer, state, idle, obs, next_obs, 4, np.random.default_rng(0))
+    assert table.shape == (3, 3) and table[0, 1] >= 1.0
+    expected_zero = np.ones((3, 3), dtype=bool)
+    expected_zero[0, 1] = False
+    assert (table[expected_zero] == 0.0).all()
+
+
+def test_the_oracle_pays_a_relabelled_goal_from_its_stored_table():
+    from coil.buffer import ReplayBuffer, object_columns
+
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    buffer = ReplayBuffer.for_spaces(
+        env.observation_space, env.action_space, BufferConfig(capacity=4), extras={"oracle": ((3, 3), np.float32)}, object_columns=object_columns(env)
+    )
+    obs, _ = env.reset(seed=0)
+    table = np.arange(9, dtype=np.float32).reshape(3, 3)  # goal (a, b) pays 3a + b
+    buffer.add(obs, env.action_space.sample(), 0.0, obs, False, {"oracle": table})
+    batch = buffer.sample(64, np.random.default_rng(0), relabel=1.0)
+    assert len({tuple(g) for g in batch.goal.tolist()}) > 1  # the goals were relabelled
+    reward = make_reward("oracle", (3, 6, 3), 3, buffer, None, NetConfig(), RewardConfig(normalize=False))
+    np.testing.assert_array_equal(reward.raw(batch).numpy(), 3 * batch.goal[:, 0].numpy() + batch.goal[:, 1].numpy())
 
 
 def test_a_held_b_is_never_moved_though_the_freed_cursor_would_grab_a():

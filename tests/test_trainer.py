@@ -241,7 +241,7 @@ def test_resume_without_the_saved_buffer_refills_it_and_an_oracle_buffer_keeps_i
     run = tmp_path / "run"
     train(tiny(run, method="oracle", steps=120, save_buffer=True))
     saved = torch.load(run / BUFFER, weights_only=True)
-    assert saved["extras"]["oracle"].shape == (120,)
+    assert saved["extras"]["oracle"].shape == (120, 3, 3)  # every goal's reward
     (run / BUFFER).unlink()
     config = json.loads((run / "config.json").read_text())
     config["train"]["steps"] = 240
@@ -265,11 +265,17 @@ def test_an_evaluation_logged_after_the_last_checkpoint_is_redone_not_duplicated
     assert metrics(run)[-1]["wall_s"] != ""  # the real evaluation, not the stale row (which had no wall time)
 
 
-@pytest.mark.parametrize("method, relabels", [("coil-forward", True), ("coil-sf", True), ("rnd", True), ("sparse-gt", False), ("oracle", False)])
-def test_goals_are_relabelled_only_where_the_reward_is_computed_from_the_batch(tmp_path, method, relabels):
+@pytest.mark.parametrize("method, relabels", [("coil-forward", True), ("coil-sf", True), ("rnd", True), ("sparse-gt", False), ("oracle", True)])
+def test_goals_are_relabelled_only_where_the_reward_is_computed_from_the_batch_or_stored_for_every_goal(tmp_path, method, relabels):
     from coil.buffer import BufferConfig
     from coil.trainer import Run
 
     config = dataclasses.replace(tiny(tmp_path / method, method=method), buffer=BufferConfig(relabel=0.5))
-    # a stored reward (Sparse-GT's, the oracle's) belongs to the episode's goal: relabelling it would lie
+    # Sparse-GT's stored reward belongs to the episode's goal: relabelling it would lie; the oracle stores every goal's
     assert Run(config).relabel == (0.5 if relabels else 0.0)
+
+
+def test_the_oracle_needs_an_env_it_can_intervene_on(tmp_path):
+    config = dataclasses.replace(tiny(tmp_path / "p", method="oracle"), train=TrainConfig(env_id="Pendulum-v1", method="oracle", out=str(tmp_path / "p")))
+    with pytest.raises(ValueError, match="intervene"):
+        train(config)

@@ -195,8 +195,8 @@ class BufferConfig:
     relabel: float = param(
         0.5,
         "fraction of each sampled batch whose goal (A, B) is replaced by a random pair (A by relabel_next_held's rule "
-        "where it applies), so every transition teaches every goal; applies to rewards computed from the batch (not "
-        "sparse-gt, extrinsic or oracle, whose reward was stored for the episode's goal); 0 keeps every stored goal",
+        "where it applies), so every transition teaches every goal; applies to rewards computed from the batch and to "
+        "the oracle's, stored for every goal (not to sparse-gt or extrinsic, stored for the episode's goal); 0 keeps every stored goal",
         0.0,
         1.0,
     )

@@ -159,14 +159,14 @@ def counterfactual_outputs(net: nn.Module, buffer: ReplayBuffer, obs: Obs, actio
     return net(obs_cf, action.repeat_interleave(k, 0)).view(len(action), k, -1)
 
 
-def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.Generator) -> np.ndarray:
+def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.Generator, goal: tuple[int, int] | None = None) -> np.ndarray:
     """K states for B, for the oracle, drawn as the learned rewards draw them
     (:meth:`ReplayBuffer.counterfactual`), or from the current observation's objects while the
-    buffer is empty. (K, D)"""
+    buffer is empty. B is ``goal``'s (default: the observation's own goal). (K, D)"""
     objects = np.asarray(obs["objects"], dtype=np.float32)
     if not len(buffer):
         return objects[rng.integers(0, len(objects), k)]
-    a, b = (int(g) for g in obs["goal"])
+    a, b = (int(g) for g in (obs["goal"] if goal is None else goal))
     o = torch.as_tensor(objects, device=buffer.device)
     return buffer.counterfactual(o[b : b + 1], k, rng, o_a=o[a : a + 1])[0].cpu().numpy()
 
@@ -193,6 +193,23 @@ def oracle_reward(
         obs_cf = env.step(action)[0]
         total += float(((o_a_next - obs_cf["objects"][a][keep]) ** 2).sum())
     return total / len(o_b_cf)
+
+
+def oracle_table(
+    scratch_env, buffer: ReplayBuffer, state: dict, action, obs: dict, next_obs: dict, k: int, rng: np.random.Generator, move_held: bool = False, columns: list[int] | None = None
+) -> np.ndarray:
+    """:func:`oracle_reward` for every goal (A, B), A != B, of the transition from ``obs`` (snapshot
+    ``state``) to ``next_obs``, each pair with its own K states of B (:func:`counterfactual_rows`):
+    (N, N) float32, row A, column B, zero diagonal. Stored with the transition, it gives a
+    relabelled goal its exact reward too."""
+    n = len(obs["objects"])
+    table = np.zeros((n, n), dtype=np.float32)
+    for a in range(n):
+        for b in range(n):
+            if a != b:
+                rows = counterfactual_rows(buffer, obs, k, rng, goal=(a, b))
+                table[a, b] = oracle_reward(scratch_env, state, action, next_obs, a, b, rows, move_held, columns)
+    return table
 
 
 def pilot_play(
@@ -437,10 +454,20 @@ class SuccessorReward(RewardModule):
 
 class Oracle(RewardModule):
     """The simulator oracle: the exact counterfactual reward, computed when the transition was
-    collected (see :func:`oracle_reward`) and stored with it. An upper bound for the learned ones."""
+    collected (see :func:`oracle_reward`) and stored with it. An upper bound for the learned ones.
+
+    The stored ``extras["oracle"]`` is either a (B, N, N) table with every goal's reward
+    (:func:`oracle_table`, what training stores, so relabelled goals are paid exactly) or a (B,)
+    reward for each transition's own goal (:func:`pilot_play`'s)."""
 
     def raw(self, batch):
-        return batch.extras["oracle"]
+        if "oracle" not in batch.extras:
+            raise ValueError("the oracle's reward is stored with each transition, and this batch has none (coil analyze: pass --oracle K)")
+        r = batch.extras["oracle"]
+        if r.dim() == 1:
+            return r
+        rows = torch.arange(len(r), device=r.device)
+        return r[rows, batch.goal[:, 0], batch.goal[:, 1]]
 
 
 class RND(RewardModule):

@@ -21,12 +21,12 @@ import torch
 import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer, object_columns
 from coil.config import RunConfig, TrainConfig
-from coil.rewards import counterfactual_rows, make_reward, oracle_reward
+from coil.rewards import make_reward, oracle_table
 from coil.sac import SAC, colored_noise
 
 log = logging.getLogger(__name__)
 
-STORED_REWARDS = ("sparse-gt", "extrinsic", "oracle")  # rewards kept with the transition, for its own goal
+STORED_REWARDS = ("sparse-gt", "extrinsic")  # rewards kept with the transition, for its own goal (the oracle keeps every goal's)
 
 CHECKPOINT = "checkpoint.pt"
 BUFFER = "buffer.pt"  # written with TrainConfig.save_buffer, kept apart: large, and not for git
@@ -83,7 +83,10 @@ class Run:
         self.eval_env = make_env(c.train)
         self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed)
         self.oracle = c.train.method == "oracle"
-        extras = {"oracle": ((), np.float32)} if self.oracle else None
+        if self.oracle and not hasattr(self.env.unwrapped, "intervene"):
+            raise ValueError(f"the oracle replays interventions through the env's get_state/intervene/set_state (coil's envs); {c.train.env_id!r} has none")
+        n = self.env.observation_space["objects"].shape[0] if self.oracle else 0
+        extras = {"oracle": ((n, n), np.float32)} if self.oracle else None  # every goal's exact reward
         self.buffer = ReplayBuffer.for_spaces(
             self.env.observation_space, self.env.action_space, c.buffer, extras=extras, device=c.sac.device, object_columns=object_columns(self.env)
         )
@@ -316,9 +319,8 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         next_obs, r, terminated, truncated, _ = env.step(action)
         extras = None
         if run.oracle:
-            rows = counterfactual_rows(buffer, obs, c.reward.counterfactuals, run.rng)  # (K, D)
-            a_idx, b_idx = (int(g) for g in obs["goal"])
-            extras = {"oracle": oracle_reward(run.scratch_env, state, action, next_obs, a_idx, b_idx, rows, c.buffer.move_held, run.reward.columns)}
+            table = oracle_table(run.scratch_env, buffer, state, action, obs, next_obs, c.reward.counterfactuals, run.rng, c.buffer.move_held, run.reward.columns)
+            extras = {"oracle": table}
         buffer.add(obs, action, r, next_obs, terminated, extras)
         if terminated or truncated:  # a new goal (and noise sequence) every episode
             near = c.train.start_near > 0 and run.rng.random() < c.train.start_near
