@@ -43,6 +43,7 @@ class Campaign:
     coil_methods: tuple[str, ...] = ("coil-forward", "coil-sf")
     baselines: tuple[str, ...] = BASELINES
     object_scale: float = 1.0  # every run's --object-scale
+    upper_bounds: tuple[str, ...] = ()  # methods with privileged rewards (the simulator oracle): one seed, after every first seed
 
     @property
     def stem(self) -> str:
@@ -63,6 +64,8 @@ class Campaign:
                 for method in self.coil_methods + self.baselines:
                     if seed < (coil_seeds if method in self.coil_methods else baseline_seeds):
                         jobs.append((n, method, seed))
+                if seed == 0:
+                    jobs += [(n, method, 0) for method in self.upper_bounds]
         return jobs
 
     def command(self, n: int, method: str, seed: int, steps: int, eval_every: int) -> list[str]:

@@ -1,7 +1,8 @@
 """Stacking Box results (the paper's Figure 3, left): every method, several seeds, resumable.
 
 COIL-Forward and COIL-SF (3 seeds) and the baselines Sparse-GT, Forward-Curiosity, SID and RND
-(2 seeds) on 3 objects, 150,000 environment steps each (the targets: COIL-Forward at least 0.9,
+(2 seeds) on 3 objects, 150,000 environment steps each, and one seed of the simulator oracle (the
+exact counterfactual reward for every goal: what this SAC makes of a perfect reward) (the targets: COIL-Forward at least 0.9,
 COIL-SF at least 0.8, the curiosity baselines below). On this 2-core CPU a run takes about two
 hours with two side by side, so the campaign spans sessions; see ``campaign.py`` for how runs
 are kept and resumed. ``--object-scale 1.5`` runs the same campaign with boxes 1.5 times as
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 from campaign import Campaign, main
 
-CAMPAIGN = Campaign(name="stacking_box", env_id="coil/StackingBox-v0", title="Stacking Box")
+CAMPAIGN = Campaign(name="stacking_box", env_id="coil/StackingBox-v0", title="Stacking Box", upper_bounds=("oracle",))
 
 if __name__ == "__main__":
     main(CAMPAIGN, __doc__.split("\n\n")[0], steps=150_000, objects=[3])
