@@ -115,19 +115,19 @@ def run_all(campaign: Campaign, jobs, steps: int, eval_every: int, workers: int,
         print(f"stopped {campaign.run_dir(*job).name} at step {last_step(campaign.run_dir(*job))}", flush=True)
 
 
-def sampled_success(path: Path) -> float | None:
+def sampled_success(path: Path, steps: int) -> float | None:
     """A finished run's final success rate with actions sampled from its policy instead of its mean
     (``coil eval --stochastic``, the training evaluation's 50 episodes), cached in the run directory
-    as ``eval_stochastic.json`` for the checkpoint's step; None for a run not yet at its last step."""
-    config = json.loads((path / "config.json").read_text())["train"]
-    if last_step(path) < config["steps"]:
+    as ``eval_stochastic.json`` for the checkpoint's step; None for a run not yet at its last step, ``steps``."""
+    if last_step(path) < steps:
         return None
     cache = path / "eval_stochastic.json"
-    if cache.exists() and json.loads(cache.read_text())["step"] == config["steps"]:
-        return json.loads(cache.read_text())["success_rate"]
-    out = subprocess.run([sys.executable, "-m", "coil.cli", "eval", str(path), "--stochastic"], capture_output=True, text=True, check=True).stdout
-    cache.write_text(out)
-    return json.loads(out)["success_rate"]
+    cached = json.loads(cache.read_text()) if cache.exists() else None
+    if cached is None or cached["step"] != steps:
+        out = subprocess.run([sys.executable, "-m", "coil.cli", "eval", str(path), "--stochastic"], capture_output=True, text=True, check=True).stdout
+        cache.write_text(out)
+        cached = json.loads(out)
+    return cached["success_rate"]
 
 
 def report(campaign: Campaign) -> None:
@@ -135,7 +135,7 @@ def report(campaign: Campaign) -> None:
     rows, sampled = [], defaultdict(list)  # sampled: (objects, method) -> finished seeds' sampled-action success
     for path in runs:
         config = json.loads((path / "config.json").read_text())["train"]
-        if (x := sampled_success(path)) is not None:
+        if (x := sampled_success(path, config["steps"])) is not None:
             sampled[(config["num_objects"], config["method"])].append(x)
         for r in csv.DictReader((path / "metrics.csv").open()):
             rows.append(

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coil.trainer import load_agent, make_env
+from coil.trainer import EVAL_SEED, load_agent, make_env
 
 STUCK_STEPS, STUCK_DISTANCE = 20, 0.05
 
@@ -78,7 +78,7 @@ def main() -> None:
         raise SystemExit(f"{args.run} is a {config.train.env_id} run; this diagnostic reads Stacking Box runs")
     env = make_env(config.train, object_scale=args.object_scale)
     episodes = config.train.eval_episodes if args.episodes is None else args.episodes
-    results = [classify(agent, env, 10_000 + k, not args.stochastic) for k in range(episodes)]  # evaluate()'s seeds
+    results = [classify(agent, env, EVAL_SEED + k, not args.stochastic) for k in range(episodes)]  # evaluate()'s episodes
     kinds = Counter(r["kind"] for r in results)
     policy = "sampled actions" if args.stochastic else "deterministic policy"
     print(f"{args.run}: step {step}, {episodes} evaluation episodes, {policy}, success {kinds['success'] / episodes:.2f}")

@@ -1,9 +1,9 @@
 """Stacking Box results (the paper's Figure 3, left): every method, several seeds, resumable.
 
 COIL-Forward and COIL-SF (3 seeds) and the baselines Sparse-GT, Forward-Curiosity, SID and RND
-(2 seeds) on 3 objects, 150,000 environment steps each, and one seed of the simulator oracle (the
-exact counterfactual reward for every goal: what this SAC makes of a perfect reward) (the targets: COIL-Forward at least 0.9,
-COIL-SF at least 0.8, the curiosity baselines below). On this 2-core CPU a run takes about two
+(2 seeds) on 3 objects, 150,000 environment steps each (the targets: COIL-Forward at least 0.9,
+COIL-SF at least 0.8, the curiosity baselines below), and one seed of the simulator oracle, the
+exact counterfactual reward for every goal: what this SAC makes of a perfect reward. On this 2-core CPU a run takes about two
 hours with two side by side, so the campaign spans sessions; see ``campaign.py`` for how runs
 are kept and resumed. ``--object-scale 1.5`` runs the same campaign with boxes 1.5 times as
 large (1.05 wide instead of 0.7), in its own ``stacking_box_x1.5`` runs and results: at the

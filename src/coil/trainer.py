@@ -32,6 +32,7 @@ CHECKPOINT = "checkpoint.pt"
 BUFFER = "buffer.pt"  # written with TrainConfig.save_buffer, kept apart: large, and not for git
 METRICS = "metrics.csv"
 CONFIG = "config.json"
+EVAL_SEED = 10_000  # evaluation episode k resets with seed EVAL_SEED + k: the same layouts and goals every time
 METRIC_COLUMNS = ("step", "success_rate", "interaction_fraction", "holding_a_fraction", "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s")
 
 
@@ -47,7 +48,7 @@ def make_env(train, num_objects: int | None = None, object_scale: float | None =
     return gym.make(train.env_id, **kwargs)
 
 
-def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = 10_000, deterministic: bool = True) -> dict[str, float]:
+def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, deterministic: bool = True) -> dict[str, float]:
     """The deterministic policy (the mean action; ``deterministic=False``: actions sampled from the
     policy) on ``episodes`` episodes with random goals (the same ones every time): an episode
     succeeds if the goal interaction happens at any step. Also the fractions of steps in
@@ -83,10 +84,12 @@ class Run:
         self.eval_env = make_env(c.train)
         self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed)
         self.oracle = c.train.method == "oracle"
-        if self.oracle and not hasattr(self.env.unwrapped, "intervene"):
-            raise ValueError(f"the oracle replays interventions through the env's get_state/intervene/set_state (coil's envs); {c.train.env_id!r} has none")
-        n = self.env.observation_space["objects"].shape[0] if self.oracle else 0
-        extras = {"oracle": ((n, n), np.float32)} if self.oracle else None  # every goal's exact reward
+        extras = None
+        if self.oracle:
+            if not hasattr(self.env.unwrapped, "intervene"):
+                raise ValueError(f"the oracle replays interventions through the env's get_state/intervene/set_state (coil's envs); {c.train.env_id!r} has none")
+            n = self.env.observation_space["objects"].shape[0]
+            extras = {"oracle": ((n, n), np.float32)}  # every goal's exact reward
         self.buffer = ReplayBuffer.for_spaces(
             self.env.observation_space, self.env.action_space, c.buffer, extras=extras, device=c.sac.device, object_columns=object_columns(self.env)
         )
@@ -319,8 +322,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         next_obs, r, terminated, truncated, _ = env.step(action)
         extras = None
         if run.oracle:
-            table = oracle_table(run.scratch_env, buffer, state, action, obs, next_obs, c.reward.counterfactuals, run.rng, c.buffer.move_held, run.reward.columns)
-            extras = {"oracle": table}
+            extras = {"oracle": oracle_table(run.scratch_env, buffer, state, action, obs, next_obs, c.reward.counterfactuals, run.rng, c.buffer.move_held, run.reward.columns)}
         buffer.add(obs, action, r, next_obs, terminated, extras)
         if terminated or truncated:  # a new goal (and noise sequence) every episode
             near = c.train.start_near > 0 and run.rng.random() < c.train.start_near
