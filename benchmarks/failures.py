@@ -10,7 +10,9 @@ episode by how far it got:
 
 For each failure it also says whether the episode ended *stuck*: the cursor moved less than 0.05
 world units over its last 20 steps (the deterministic policy at a fixed point, typically pressing
-against a wall or a held box against a wall). It prints a Markdown table, one row per class, with
+against a wall or a held box against a wall), or *dithering*: it kept moving but stayed within a
+square of side 0.5 (the deterministic policy in a cycle, typically two states whose mean actions
+point at each other, just off A's footprint). It prints a Markdown table, one row per class, with
 the median step of the first grab of A and of the first success where they exist, then each failed
 episode's seed, whether the cursor ended at a wall and its distance from A. Usage::
 
@@ -28,7 +30,7 @@ import torch
 
 from coil.trainer import EVAL_SEED, load_agent, make_env
 
-STUCK_STEPS, STUCK_DISTANCE = 20, 0.05
+STUCK_STEPS, STUCK_DISTANCE, DITHER_EXTENT = 20, 0.05, 0.5
 
 
 def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
@@ -54,6 +56,7 @@ def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
         done = terminated or truncated
     path = np.asarray(cursor[-STUCK_STEPS - 1 :])
     stuck = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) < STUCK_DISTANCE
+    dithering = not stuck and float((path.max(0) - path.min(0)).max()) < DITHER_EXTENT
     if first_success is not None:
         kind = "success"
     elif first_grab is None:
@@ -62,7 +65,8 @@ def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
         kind = "A picked up, put on another box" if wrong_box else "A picked up, never put on a box"
     to_a = float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())  # Chebyshev distance cursor-A at the end
     at_wall = bool(np.abs(obs["agent"][:2]).max() > env.unwrapped.arena_half - 0.15)
-    return {"seed": seed, "kind": kind, "stuck": stuck and kind != "success", "first_grab": first_grab, "first_success": first_success, "to_a": to_a, "at_wall": at_wall}
+    failed = kind != "success"
+    return {"seed": seed, "kind": kind, "stuck": stuck and failed, "dithering": dithering and failed, "first_grab": first_grab, "first_success": first_success, "to_a": to_a, "at_wall": at_wall}
 
 
 def main() -> None:
@@ -82,8 +86,8 @@ def main() -> None:
     kinds = Counter(r["kind"] for r in results)
     policy = "sampled actions" if args.stochastic else "deterministic policy"
     print(f"{args.run}: step {step}, {episodes} evaluation episodes, {policy}, success {kinds['success'] / episodes:.2f}")
-    print("| outcome | episodes | of which stuck at the end | median step A first picked up | median step of first success |")
-    print("|---|---|---|---|---|")
+    print("| outcome | episodes | of which stuck at the end | dithering at the end | median step A first picked up | median step of first success |")
+    print("|---|---|---|---|---|---|")
     order = ("success", "A never picked up, cursor ends holding nothing", "A never picked up, cursor ends holding another box", "A picked up, never put on a box", "A picked up, put on another box")
     for kind in order:
         rows = [r for r in results if r["kind"] == kind]
@@ -92,11 +96,11 @@ def main() -> None:
         grabs = [r["first_grab"] for r in rows if r["first_grab"] is not None]
         wins = [r["first_success"] for r in rows if r["first_success"] is not None]
         median = lambda xs: f"{np.median(xs):.0f}" if xs else "-"  # noqa: E731
-        print(f"| {kind} | {len(rows)} | {sum(r['stuck'] for r in rows)} | {median(grabs)} | {median(wins)} |")
-    print("\nfailed episodes (seed: outcome, at the end: stuck or moving, cursor at a wall or not, Chebyshev distance cursor-A):")
+        print(f"| {kind} | {len(rows)} | {sum(r['stuck'] for r in rows)} | {sum(r['dithering'] for r in rows)} | {median(grabs)} | {median(wins)} |")
+    print("\nfailed episodes (seed: outcome, at the end: stuck, dithering or moving, cursor at a wall or not, Chebyshev distance cursor-A):")
     for r in results:
         if r["kind"] != "success":
-            print(f"  {r['seed']}: {r['kind']}, {'stuck' if r['stuck'] else 'moving'}, {'at a wall' if r['at_wall'] else 'off the walls'}, {r['to_a']:.2f}")
+            print(f"  {r['seed']}: {r['kind']}, {'stuck' if r['stuck'] else 'dithering' if r['dithering'] else 'moving'}, {'at a wall' if r['at_wall'] else 'off the walls'}, {r['to_a']:.2f}")
 
 
 if __name__ == "__main__":
