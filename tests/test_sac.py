@@ -268,3 +268,33 @@ def test_cuda_requested_without_a_gpu_is_a_clear_error():
 def test_sac_config_is_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SACConfig(**kwargs)
+
+
+class CliffCritic(torch.nn.Module):
+    """A tent, Q(a) = a up to its peak at a = 0.5 and falling twenty times as steeply after it, the
+    same for every state: a wide policy's expected Q is highest with its mean left of the peak."""
+
+    def heads(self, features, action):
+        d = action[:, 0] - 0.5
+        q = torch.where(d < 0, d, -20 * d)
+        return q, q + 1.0  # the min is the first head
+
+
+def fitted_mean(mean_q_weight: float) -> float:
+    torch.manual_seed(0)
+    actor = coil.sac.Actor(4, 1, NetConfig(hidden=16, mlp_layers=2))
+    features = torch.ones(16, 4)
+    opt = torch.optim.Adam(actor.parameters(), lr=1e-2)
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(400):
+        loss, _ = compute_loss_pi(actor, CliffCritic(), features, features, torch.tensor(0.5), generator, mean_q_weight=mean_q_weight)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return actor(features[:1], deterministic=True)[0].item()
+
+
+def test_the_mean_q_term_moves_the_policys_mean_onto_the_critics_best_action():
+    plain, pulled = fitted_mean(0.0), fitted_mean(100.0)
+    assert plain < 0.3  # SAC alone keeps its wide policy's mean off the cliff
+    assert abs(pulled - 0.5) < 0.05 < abs(plain - 0.5)

@@ -113,6 +113,14 @@ class SACConfig:
         "that are a function of (s, a): COIL-SF, COIL-Forward with forward_target 'predicted'; 1-step returns only",
         choices=(True, False),
     )
+    mean_q_weight: float = param(
+        0.0,
+        "weight w of a deterministic policy gradient term -w * Q(s, tanh(mu)) in the actor's loss: SAC's loss puts "
+        "the policy's mean where Q averaged over the policy's spread is highest, which is not the critics' best action "
+        "when that spread is wide; evaluation acts with the mean, so this term pulls the mean onto the critics' best",
+        0.0,
+        100.0,
+    )
     updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
     warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
     noise_color: float = param(

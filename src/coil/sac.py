@@ -94,15 +94,23 @@ def n_step_return(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> t
     return (rewards * mask * powers).sum(dim=1), gamma ** m.to(rewards.dtype), m - 1
 
 
-def compute_loss_pi(actor, critic, actor_features: torch.Tensor, critic_features: torch.Tensor, alpha: torch.Tensor, generator=None, model_reward=None):
+def compute_loss_pi(actor, critic, actor_features: torch.Tensor, critic_features: torch.Tensor, alpha: torch.Tensor, generator=None, model_reward=None, mean_q_weight: float = 0.0):
     """E[alpha * log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised); the critics' state features
     come detached, the actor's are the same (shared encoder) or its own encoder's. With
     ``model_reward(action)`` (B,), Q is the critics' plus the reward's model at the action,
-    differentiated through that model."""
+    differentiated through that model. ``mean_q_weight`` w adds -w * min Q(s, tanh(mu)), a
+    deterministic policy gradient (Silver et al. 2014) on the policy's mean action."""
+
+    def q_of(action):
+        q1, q2 = critic.heads(critic_features, action)
+        return torch.min(q1, q2) if model_reward is None else torch.min(q1, q2) + model_reward(action)
+
     action, logp = actor(actor_features, generator=generator)
-    q1, q2 = critic.heads(critic_features, action)
-    q = torch.min(q1, q2) if model_reward is None else torch.min(q1, q2) + model_reward(action)
-    return (alpha * logp - q).mean(), logp.detach()
+    loss = (alpha * logp - q_of(action)).mean()
+    if mean_q_weight > 0.0:
+        mean_action, _ = actor(actor_features, deterministic=True)
+        loss = loss - mean_q_weight * q_of(mean_action).mean()
+    return loss, logp.detach()
 
 
 def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entropy: float) -> torch.Tensor:
@@ -241,7 +249,9 @@ class SAC:
 
         actor_features = features if self.actor_encoder is self.critic.encoder else self.actor_encoder(batch.obs)
         reward_of_action = None if model_reward is None else (lambda action: model_reward(batch.obs, action))
-        loss_pi, logp = compute_loss_pi(self.actor, self.critic, actor_features, features, alpha, self.generator, reward_of_action)
+        loss_pi, logp = compute_loss_pi(
+            self.actor, self.critic, actor_features, features, alpha, self.generator, reward_of_action, self.config.mean_q_weight
+        )
         self.actor_opt.zero_grad(set_to_none=True)
         loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
         self.actor_opt.step()
