@@ -12,10 +12,10 @@ import pytest
 import torch
 
 import coil
-from coil.buffer import ReplayBuffer
+from coil.buffer import Obs, ReplayBuffer
 from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
 from coil.sac import SAC
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_checkpoint, make_env, near_distance, read_config, reset_near, train
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_agent, load_checkpoint, make_env, near_distance, read_config, reset_near, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -81,6 +81,21 @@ def test_a_run_explores_with_coloured_noise_when_asked(tmp_path):
         train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, noise_color=color)))
         runs[color] = lag1(tmp_path / str(color))
     assert abs(runs[0.0]) < 0.35 and runs[2.0] > 0.6
+
+
+def test_mean_episodes_act_with_the_policys_mean_from_the_next_episode_on(tmp_path):
+    # no gradient steps, so the checkpoint's policy is the one that collected every transition
+    config = tiny(tmp_path / "mean", steps=200, save_buffer=True)
+    train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, mean_episodes=1.0, updates_per_step=0.0)))
+    agent, _, _ = load_agent(tmp_path / "mean")
+    arrays = torch.load(tmp_path / "mean" / BUFFER, weights_only=True)["arrays"]
+    obs = Obs(arrays["objects"].float(), arrays["agent"].float(), arrays["goal"].long())
+    with torch.no_grad():
+        mean = agent.actor(agent.actor_encoder(obs), deterministic=True)[0] * agent.action_scale + agent.action_bias
+    stored = arrays["action"].float()
+    gap = (stored - mean).abs().amax(dim=1)
+    assert gap[100:200].max() < 1e-5  # the second episode (steps 100-199) takes the mean
+    assert gap[60:100].min() > 1e-3  # the first samples after the warm-up (steps 60-99)
 
 
 @pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "coil/MagneticBlocks-v0"])

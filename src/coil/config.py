@@ -131,6 +131,14 @@ class SACConfig:
         0.0,
         3.0,
     )
+    mean_episodes: float = param(
+        0.0,
+        "fraction of training episodes (after the warm-up) acted with the policy's mean, the action evaluation "
+        "takes, instead of samples: their transitions show the critics the fixed points and small cycles that only "
+        "the deterministic policy falls into",
+        0.0,
+        1.0,
+    )
     device: str = param("cpu", "torch device for the networks", choices=("cpu", "cuda"))
 
     def __post_init__(self):

@@ -310,13 +310,14 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
     start, start_step, info_u, last_eval = time.perf_counter(), run.step, {}, None
     horizon = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
     noise, t = None, 0  # coloured exploration noise: one sequence per episode, t its step
+    greedy = False  # this episode acts with the policy's mean (SACConfig.mean_episodes)
     while run.step < c.train.steps:
         if c.sac.noise_color > 0 and (noise is None or t >= len(noise)):
             noise, t = colored_noise(c.sac.noise_color, agent.action_dim, horizon, run.rng), 0
         if run.step < c.sac.warmup_steps:
             action = env.action_space.sample()
         else:
-            action = agent.act(obs, noise=None if noise is None else noise[t])
+            action = agent.act(obs, deterministic=greedy, noise=None if noise is None else noise[t])
         t += 1
         state = env.unwrapped.get_state() if run.oracle else None
         next_obs, r, terminated, truncated, _ = env.step(action)
@@ -327,6 +328,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         if terminated or truncated:  # a new goal (and noise sequence) every episode
             near = c.train.start_near > 0 and run.rng.random() < c.train.start_near
             obs, noise = (reset_near(env, run.rng, near_distance(c.train, env, run.step)) if near else env.reset()[0]), None
+            greedy = c.sac.mean_episodes > 0 and run.rng.random() < c.sac.mean_episodes
         else:
             obs = next_obs
         run.step += 1
