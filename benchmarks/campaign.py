@@ -124,7 +124,8 @@ def sampled_success(path: Path, steps: int) -> float | None:
     cache = path / "eval_stochastic.json"
     cached = json.loads(cache.read_text()) if cache.exists() else None
     if cached is None or cached["step"] != steps:
-        out = subprocess.run([sys.executable, "-m", "coil.cli", "eval", str(path), "--stochastic"], capture_output=True, text=True, check=True).stdout
+        # run from the campaign's folder, so the record names the run, not this checkout's absolute path
+        out = subprocess.run([sys.executable, "-m", "coil.cli", "eval", path.name, "--stochastic"], cwd=path.parent, capture_output=True, text=True, check=True).stdout
         cache.write_text(out)
         cached = json.loads(out)
     return cached["success_rate"]
