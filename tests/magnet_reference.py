@@ -84,14 +84,15 @@ def pair_metrics(sa: np.ndarray, sb: np.ndarray) -> dict:
     qb = corners(sb)
     face = qb[np.argsort(qb @ n)[:2]]
     lo, hi = np.sort(face @ t - ca @ t)
-    shared = max(0.0, min(sa[3], hi) - max(-sa[3], lo))
-    overlap = shared / (2 * min(sa[3], sb[3]))
+    shared = min(sa[3], hi) - max(-sa[3], lo)  # negative where the edges share no length
+    overlap = max(0.0, shared) / (2 * min(sa[3], sb[3]))
     along = (cb - ca) @ n
     snapped_xy = ca + (sa[3] + sb[3]) * n + ((cb - ca) @ t) * t
     return {
         "misalignment": misalignment,
         "distance": distance(sa, sb),
         "overlap": overlap,
+        "shared": shared,
         "along": along,
         "snapped": np.array([*snapped_xy, sb[2] + turn]),
     }
@@ -102,5 +103,6 @@ def connects(m: dict, sa, sb, angle_tol: float, gap_tol: float, min_overlap: flo
         m["misalignment"] <= angle_tol
         and m["along"] >= sa[3] + sb[3] - gap_tol
         and m["distance"] <= gap_tol
+        and m["shared"] > 0  # corners meeting share no edge, whatever min_overlap
         and m["overlap"] >= min_overlap
     )

@@ -67,6 +67,7 @@ def reference_connections(squares, angle_tol, gap_tol, min_overlap):
                 abs(m["along"] - (sa[3] + sb[3] - gap_tol)),
                 abs(m["distance"] - gap_tol),
                 abs(m["overlap"] - min_overlap),
+                abs(m["shared"]),  # the facing edges just touching at their ends
             ]
             if min(margins) < 1e-7:
                 return None
@@ -164,6 +165,13 @@ def test_far_or_sliding_past_does_not_connect():
     slid = np.array([[0.0, 0.0, 0.0, 0.5], [1.0, 0.8, 0.0, 0.5]])  # edges share 0.2 of 1.0
     assert len(find_connections(slid, 0.1, 0.1, 0.5).pairs) == 0
     assert len(find_connections(slid, 0.1, 0.1, 0.1).pairs) == 1
+
+
+def test_squares_meeting_corner_to_corner_never_connect():
+    # the case Hypothesis found: b just past a's corner, within the gap, sharing no edge at all
+    corner = np.array([[0.0, 0.0, 0.0, 0.53125], [0.65625, 0.625, 0.0, 0.0625]])
+    assert len(find_connections(corner, 0.0, 0.125, 0.0).pairs) == 0
+    assert len(find_connections(corner, 0.4, 0.15, 0.0).pairs) == 0
 
 
 def test_small_block_against_large_one_uses_the_shorter_edge():
