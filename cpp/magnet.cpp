@@ -108,8 +108,9 @@ std::vector<Connection> find_connections(const std::vector<Square>& squares, con
             const double t0 = dot(mid - b.half * tb, tangent);
             const double t1 = dot(mid + b.half * tb, tangent);
             const double shared = std::min(a.half, std::max(t0, t1)) - std::max(-a.half, std::min(t0, t1));
-            const double overlap = std::max(shared, 0.0) / (2.0 * std::min(a.half, b.half));
-            if (shared <= 0.0 || overlap < tol.min_overlap) continue;  // corners meeting share no edge
+            if (shared <= 0.0) continue;  // corners meeting share no edge, whatever min_overlap
+            const double overlap = shared / (2.0 * std::min(a.half, b.half));
+            if (overlap < tol.min_overlap) continue;
 
             // Snap: turn b parallel to a and slide it along the normal until the edges meet.
             const Vec snapped_local = (a.half + b.half) * normal + dot(local, tangent) * tangent;

@@ -91,9 +91,8 @@ def test_mean_episodes_act_with_the_policys_mean_from_the_next_episode_on(tmp_pa
     arrays = torch.load(tmp_path / "mean" / BUFFER, weights_only=True)["arrays"]
     obs = Obs(arrays["objects"].float(), arrays["agent"].float(), arrays["goal"].long())
     with torch.no_grad():
-        mean = agent.actor(agent.actor_encoder(obs), deterministic=True)[0] * agent.action_scale + agent.action_bias
-    stored = arrays["action"].float()
-    gap = (stored - mean).abs().amax(dim=1)
+        mean = agent.actor(agent.actor_encoder(obs), deterministic=True)[0]  # in [-1, 1], as Stacking Box's actions
+    gap = (agent.to_unit_action(arrays["action"].float()) - mean).abs().amax(dim=1)
     assert gap[100:200].max() < 1e-5  # the second episode (steps 100-199) takes the mean
     assert gap[60:100].min() > 1e-3  # the first samples after the warm-up (steps 60-99)
 
