@@ -298,3 +298,43 @@ def test_the_mean_q_term_moves_the_policys_mean_onto_the_critics_best_action():
     plain, pulled = fitted_mean(0.0), fitted_mean(100.0)
     assert plain < 0.3  # SAC alone keeps its wide policy's mean off the cliff
     assert abs(pulled - 0.5) < 0.05 < abs(plain - 0.5)
+
+
+def fitted_one_state_critic(target_action: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Critics trained on a single state that leads back to itself, reward -(a - 0.5)^2, with the
+    actor and temperature all but frozen: Q on a grid of actions, and the closed-form fixed points
+    Q(a) = r(a) + gamma * V of the Bellman equation for the mean policy (V = r(m) / (1 - gamma))
+    and for the sampled one (V = E[r(a') - alpha log pi(a')] / (1 - gamma), by Monte Carlo)."""
+    obs_space, act_space = gym.spaces.Box(-1, 1, (2,)), gym.spaces.Box(-1, 1, (1,))
+    buf = ReplayBuffer.for_spaces(obs_space, act_space, BufferConfig(capacity=1000))
+    s = np.array([0.3, -0.2], dtype=np.float32)
+    rng = np.random.default_rng(0)
+    for a in rng.uniform(-1, 1, (1000, 1)).astype(np.float32):
+        buf.add(s, a, 0.0, s, False)
+    gamma, alpha = 0.5, 1e-6
+    config = SACConfig(gamma=gamma, tau=0.1, lr_critic=1e-3, lr_actor=1e-7, lr_alpha=1e-7, init_alpha=alpha, batch_size=128, target_action=target_action)
+    agent = SAC(obs_space, act_space, config, SMALL, seed=0)
+
+    def reward(a):
+        return -((a - 0.5) ** 2)
+
+    for _ in range(500):
+        agent.update(buf.sample(128, rng), lambda batch: reward(batch.action[:, 0]))
+    obs = agent.obs_to_tensors(s)
+    grid = torch.linspace(-1, 1, 41)
+    with torch.no_grad():
+        features = agent.actor_encoder(obs)
+        mean = agent.actor(features, deterministic=True)[0][0, 0]
+        samples, logp = agent.actor(features.expand(100_000, -1), generator=torch.Generator().manual_seed(1))
+        q = torch.min(*agent.critic(type(obs)(*(t.expand(41, *t.shape[1:]) for t in obs)), grid[:, None]))
+    mean_policy = reward(grid) + gamma * reward(mean) / (1 - gamma)
+    sampled_policy = reward(grid) + gamma * (reward(samples[:, 0]).mean() - alpha * logp.mean()) / (1 - gamma)
+    return q, mean_policy, sampled_policy
+
+
+@pytest.mark.parametrize("target_action", ["sampled", "mean"])
+def test_critics_learn_the_value_of_the_policy_their_target_bootstraps_from(target_action):
+    q, mean_policy, sampled_policy = fitted_one_state_critic(target_action)
+    own, other = (mean_policy, sampled_policy) if target_action == "mean" else (sampled_policy, mean_policy)
+    rms = lambda x: torch.sqrt(torch.mean((q - x) ** 2)).item()  # noqa: E731
+    assert rms(own) < 0.1 < 0.2 < rms(other)  # the two fixed points lie about 0.27 apart here

@@ -121,6 +121,14 @@ class SACConfig:
         0.0,
         100.0,
     )
+    target_action: str = param(
+        "sampled",
+        "the next action the critics' target bootstraps from: 'sampled' (SAC: a' ~ pi, with its entropy bonus, so Q "
+        "is the sampled policy's value) or 'mean' (a' = tanh(mu), no entropy term, as TD3's target without its "
+        "smoothing noise: Q is the value of the mean policy that evaluation acts with, so a state where that policy "
+        "stands still or cycles, which a sampled policy leaves by chance, is worth only its own reward)",
+        choices=("sampled", "mean"),
+    )
     updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
     warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
     noise_color: float = param(

@@ -58,20 +58,26 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
         torch._foreach_lerp_(target_params, params, tau)
 
 
-def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None, model_reward=None, weights=None):
+def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, reward: torch.Tensor, alpha: torch.Tensor, gamma, generator=None, last: Batch | None = None, model_reward=None, weights=None, mean_target: bool = False):
     """Soft Bellman error of both critics against the clipped double-Q target.
 
     ``gamma`` is a float or a (B,) discount per row; the target bootstraps from ``last``'s next
     states (the last step of an n-step return; by default ``batch`` itself). With
     ``model_reward(obs, action)`` (B,) the critics hold Q minus the reward of their own action
     (``SACConfig.model_reward``): the bootstrap adds it back at the next state. ``weights`` (B,)
-    weigh the rows' squared errors (prioritised replay's importance weights). Returns the loss,
+    weigh the rows' squared errors (prioritised replay's importance weights). With ``mean_target``
+    the target bootstraps from the policy's mean action and has no entropy term
+    (``SACConfig.target_action="mean"``): the critics then learn the mean policy's Q. Returns the loss,
     the (detached) state features the critic computed, and diagnostics, among them each row's
     ``td_error`` (B,), the twins' mean."""
     last = batch if last is None else last
     with torch.no_grad():
         next_obs = last.next_obs
-        a_next, logp_next = actor(actor_encoder(next_obs), generator=generator)  # (B, A), (B,)
+        if mean_target:
+            a_next, _ = actor(actor_encoder(next_obs), deterministic=True)  # (B, A)
+            logp_next = torch.zeros_like(reward)
+        else:
+            a_next, logp_next = actor(actor_encoder(next_obs), generator=generator)  # (B, A), (B,)
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
         q_next = torch.min(q1_t, q2_t) if model_reward is None else torch.min(q1_t, q2_t) + model_reward(next_obs, a_next)
         target = reward + gamma * (1.0 - last.done) * (q_next - alpha * logp_next)  # (B,)
@@ -242,6 +248,7 @@ class SAC:
             last,
             model_reward,
             weights,
+            self.config.target_action == "mean",
         )
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()
