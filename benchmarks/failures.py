@@ -14,9 +14,14 @@ against a wall or a held box against a wall), or *dithering*: it kept moving but
 square of side 0.5 (the deterministic policy in a cycle, typically two states whose mean actions
 point at each other, just off A's footprint). It prints a Markdown table, one row per class, with
 the median step of the first grab of A and of the first success where they exist, then each failed
-episode's seed, whether the cursor ended at a wall and its distance from A. Usage::
+episode's seed, whether the cursor ended at a wall and its distance from A. With ``--field SEED``
+it prints instead the deterministic policy's motion around A in that episode's first state, the
+cursor (holding nothing) put at each point of a grid centred on A: one arrow per point, ``o`` where
+the policy barely moves, ``[`` marking the left edge of A's footprint, so the point the policy
+homes in on can be read against the footprint where a grab works. Usage::
 
     python benchmarks/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic]
+    python benchmarks/failures.py RUN_DIR --field 10019
 """
 
 from __future__ import annotations
@@ -69,18 +74,46 @@ def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
     return {"seed": seed, "kind": kind, "stuck": stuck and failed, "dithering": dithering and failed, "first_grab": first_grab, "first_success": first_success, "to_a": to_a, "at_wall": at_wall}
 
 
+ARROWS = "→↗↑↖←↙↓↘"  # by angle, counterclockwise from +x
+
+
+def motion_field(agent, env, seed: int, extent: float = 1.2, spacing: float = 0.1) -> str:
+    """The deterministic policy's cursor motion around A in the first state of
+    ``env.reset(seed=seed)``, one text row per grid row (top row: largest y)."""
+    obs, _ = env.reset(seed=seed)
+    a = int(obs["goal"][0])
+    centre, half = obs["objects"][a, :2].copy(), env.unwrapped.half
+    offsets = np.round(np.arange(-extent, extent + 1e-9, spacing), 6)
+    lines = [f"A at {np.round(centre, 2)}, footprint half side {half:.3f}; rows: y - A_y, columns: x - A_x from {-extent} to {extent} by {spacing}"]
+    for dy in offsets[::-1]:
+        row = ""
+        for dx in offsets:
+            probe = {k: np.array(v, copy=True) for k, v in obs.items()}
+            probe["agent"][:2] = centre + (dx, dy)
+            vx, vy, _ = agent.act(probe, deterministic=True)
+            arrow = "o" if np.hypot(vx, vy) < 0.2 else ARROWS[int(np.round(np.arctan2(vy, vx) / (np.pi / 4))) % 8]
+            edge = max(abs(dx), abs(dy)) <= half and dx - spacing < -half
+            row += ("[" if edge else " ") + arrow
+        lines.append(f"{dy:+.1f}{row}")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path)
     parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default: the run's own eval_episodes)")
     parser.add_argument("--object-scale", type=float, default=None, help="box size (default: the run's own)")
     parser.add_argument("--stochastic", action="store_true", help="sample the policy's actions instead of taking its mean")
+    parser.add_argument("--field", type=int, default=None, metavar="SEED", help="print the policy's motion around A in this episode's first state instead")
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent, config, step = load_agent(args.run)
     if config.train.env_id != "coil/StackingBox-v0":
         raise SystemExit(f"{args.run} is a {config.train.env_id} run; this diagnostic reads Stacking Box runs")
     env = make_env(config.train, object_scale=args.object_scale)
+    if args.field is not None:
+        print(motion_field(agent, env, args.field))
+        return
     episodes = config.train.eval_episodes if args.episodes is None else args.episodes
     results = [classify(agent, env, EVAL_SEED + k, not args.stochastic) for k in range(episodes)]  # evaluate()'s episodes
     kinds = Counter(r["kind"] for r in results)
