@@ -3,6 +3,8 @@ squashed Gaussian against torch.distributions."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from torch.distributions import Normal, TransformedDistribution
@@ -159,7 +161,13 @@ def test_ordered_encoder_puts_a_then_b_then_the_others_by_index():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"hidden": 30, "heads": 4}, "divide"), ({"hidden": 0}, "hidden"), ({"attention_layers": 0}, "attention_layers"), ({"mlp_layers": 1.5}, "integer")],
+    [
+        ({"hidden": 30, "heads": 4}, "divide"),
+        ({"hidden": 0}, "hidden"),
+        ({"attention_layers": 0}, "attention_layers"),
+        ({"mlp_layers": 1.5}, "integer"),
+        ({"fourier_octaves": 2, "egocentric": False}, "relative columns"),
+    ],
 )
 def test_net_config_is_validated(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -192,4 +200,29 @@ def test_goal_relative_inputs_fit_out_dim_and_keep_attention_invariant_to_the_ot
         expected = net(obs)
         assert expected.shape[-1] == net.out_dim
         if encoder == "attention":  # the ordered encoder sorts the others by index, so only the attention is invariant
+            torch.testing.assert_close(net(permute_others(obs, 1)), expected, atol=1e-5, rtol=1e-5)
+
+
+def test_fourier_features_follow_the_relative_columns_at_halving_wavelengths():
+    objects = torch.tensor([[[1.0, 2.0, 7.0], [4.0, -1.0, 8.0]]])  # (1, 2, 3)
+    agent = torch.tensor([[1.0, 1.0]])
+    goal = torch.tensor([[1, 0]])
+    out = relative_positions(objects, agent, goal, to_agent=True, to_goal=False, octaves=2)
+    assert out.shape == (1, 2, 3 + 2 + 2 * 2 * 2)
+    dx, dy = 3.0, -2.0  # object 1 minus the agent
+    angles = [2 * math.pi * v / wavelength for v in (dx, dy) for wavelength in (8.0, 4.0)]  # x at L = 8, 4; then y
+    expected = [4.0, -1.0, 8.0, dx, dy] + [math.sin(t) for t in angles] + [math.cos(t) for t in angles]
+    torch.testing.assert_close(out[0, 1], torch.tensor(expected))
+
+
+@pytest.mark.parametrize("encoder", ["attention", "ordered"])
+def test_fourier_inputs_fit_out_dim_and_keep_attention_invariant_to_the_others_order(encoder):
+    config = NetConfig(hidden=32, heads=4, goal_relative=True, fourier_octaves=3, encoder=encoder)
+    torch.manual_seed(0)
+    net = SetEncoder(D, DA, 0, config) if encoder == "attention" else OrderedEncoder(6, D, DA, 0, config)
+    obs = random_obs(5, 6)
+    with torch.no_grad():
+        expected = net(obs)
+        assert expected.shape[-1] == net.out_dim
+        if encoder == "attention":
             torch.testing.assert_close(net(permute_others(obs, 1)), expected, atol=1e-5, rtol=1e-5)

@@ -79,10 +79,23 @@ class NetConfig:
         choices=(True, False),
     )
 
+    fourier_octaves: int = param(
+        0,
+        "K > 0 also gives every object token sin and cos of its relative x, y columns (the egocentric and "
+        "goal-relative ones) at wavelengths 8, 4, ..., 8 / 2^(K-1) observation units (Fourier features, Tancik et al. "
+        "2020): a ReLU network fits sharp changes over a few tenths of a unit, such as the edge of a box's footprint "
+        "where a grab starts to work, only slowly from the raw coordinates",
+        0,
+        12,
+        integer=True,
+    )
+
     def __post_init__(self):
         validate(self)
         if self.hidden % self.heads:
             raise ValueError(f"NetConfig.heads must divide NetConfig.hidden, got hidden={self.hidden}, heads={self.heads}")
+        if self.fourier_octaves and not (self.egocentric or self.goal_relative):
+            raise ValueError("NetConfig.fourier_octaves needs relative columns to encode: egocentric or goal_relative")
 
 
 @dataclass(frozen=True)

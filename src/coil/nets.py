@@ -32,22 +32,40 @@ def mlp(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+FOURIER_LONGEST = 8.0  # longest wavelength of the Fourier features, in observation units
+
+
 def relative_width(config: NetConfig) -> int:
     """How many columns :func:`relative_positions` appends under ``config``."""
-    return (2 if config.egocentric else 0) + (4 if config.goal_relative else 0)
+    relative = (2 if config.egocentric else 0) + (4 if config.goal_relative else 0)
+    return relative * (1 + 2 * config.fourier_octaves)
 
 
-def relative_positions(objects: torch.Tensor, agent: torch.Tensor, goal: torch.Tensor, to_agent: bool, to_goal: bool) -> torch.Tensor:
+def fourier_features(x: torch.Tensor, octaves: int) -> torch.Tensor:
+    """sin and cos of 2 pi x / L for L = 8, 4, ..., 8 / 2^(octaves - 1): (..., C) -> (..., 2 * octaves * C),
+    all sines first, then all cosines."""
+    freqs = 2 * math.pi * 2.0 ** torch.arange(octaves, dtype=x.dtype, device=x.device) / FOURIER_LONGEST  # (K,)
+    angles = (x.unsqueeze(-1) * freqs).flatten(-2)  # (..., C * K)
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+def relative_positions(objects: torch.Tensor, agent: torch.Tensor, goal: torch.Tensor, to_agent: bool, to_goal: bool, octaves: int = 0) -> torch.Tensor:
     """Each object's row with its x, y (columns 0-1) relative to the agent's (``to_agent``) and to
-    A's and B's (``to_goal``) appended: (B, N, D) -> (B, N, D + 2 * (to_agent + 2 * to_goal))."""
-    parts = [objects]
+    A's and B's (``to_goal``) appended: (B, N, D) -> (B, N, D + R), R = 2 * (to_agent + 2 * to_goal);
+    with ``octaves`` K > 0 also their :func:`fourier_features` (R more columns per octave and per
+    sine and cosine)."""
+    relative = []
     if to_agent:
-        parts.append(objects[..., :2] - agent[:, None, :2])
+        relative.append(objects[..., :2] - agent[:, None, :2])
     if to_goal:
         rows = torch.arange(objects.shape[0], device=objects.device)
         for k in (0, 1):  # A, then B
-            parts.append(objects[..., :2] - objects[rows, goal[:, k], None, :2])
-    return torch.cat(parts, dim=-1) if len(parts) > 1 else objects
+            relative.append(objects[..., :2] - objects[rows, goal[:, k], None, :2])
+    if not relative:
+        return objects
+    if octaves:
+        relative.append(fourier_features(torch.cat(relative, dim=-1), octaves))
+    return torch.cat([objects, *relative], dim=-1)
 
 
 class AttentionBlock(nn.Module):
@@ -92,7 +110,7 @@ class SetEncoder(nn.Module):
     def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
         h = config.hidden
-        self.egocentric, self.goal_relative = config.egocentric, config.goal_relative
+        self.egocentric, self.goal_relative, self.octaves = config.egocentric, config.goal_relative, config.fourier_octaves
         object_dim += relative_width(config)
         # one layer each: the attention's own projections follow, so a second linear layer here
         # would only be composed with them
@@ -106,7 +124,7 @@ class SetEncoder(nn.Module):
         objects, agent, goal = obs
         b, n, _ = objects.shape
         h = self.role.shape[1]
-        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative)  # (B, N, D + 2/4/6)
+        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative, self.octaves)  # (B, N, D + R)
         onehot = F.one_hot(goal, n).to(objects.dtype)  # (B, 2, N): which object is A, which is B
         other = 1.0 - onehot.sum(1, keepdim=True).transpose(1, 2)  # (B, N, 1)
         role = onehot.transpose(1, 2) @ self.role[:2] + other * self.role[2]  # (B, N, H)
@@ -129,13 +147,13 @@ class OrderedEncoder(nn.Module):
 
     def __init__(self, num_objects: int, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
-        self.egocentric, self.goal_relative = config.egocentric, config.goal_relative
+        self.egocentric, self.goal_relative, self.octaves = config.egocentric, config.goal_relative, config.fourier_octaves
         self.out_dim = num_objects * (object_dim + relative_width(config)) + agent_dim + extra_dim
 
     def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         objects, agent, goal = obs
         b, n, _ = objects.shape
-        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative)
+        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative, self.octaves)
         index = torch.arange(n, device=objects.device).expand(b, n)
         is_goal = (index.unsqueeze(1) == goal.unsqueeze(-1)).any(1)  # (B, N)
         others = (index + n * is_goal).argsort(dim=1)[:, : n - 2]  # (B, N - 2) ascending, A and B last
