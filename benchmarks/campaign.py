@@ -134,8 +134,11 @@ def sampled_success(path: Path, steps: int) -> float | None:
 def report(campaign: Campaign) -> None:
     runs = sorted(p for p in campaign.runs.glob("*obj-*-s*") if (p / "metrics.csv").exists())
     rows, sampled = [], defaultdict(list)  # sampled: (objects, method) -> finished seeds' sampled-action success
+    finished = set()  # (objects, method, seed) of the runs at their last step
     for path in runs:
         config = json.loads((path / "config.json").read_text())["train"]
+        if last_step(path) >= config["steps"]:
+            finished.add((config["num_objects"], config["method"], config["seed"]))
         if (x := sampled_success(path, config["steps"])) is not None:
             sampled[(config["num_objects"], config["method"])].append(x)
         for r in csv.DictReader((path / "metrics.csv").open()):
@@ -163,23 +166,24 @@ def report(campaign: Campaign) -> None:
     for r in rows:
         curves[(r["objects"], r["method"])][r["seed"]].append((r["step"], r["success_rate"]))
     lines = [
-        "| objects | method | seeds | steps (each seed) | final success (mean, min-max) | best success (mean) | final, sampled actions (finished seeds) |",
+        "| objects | method | seeds finished | under way (seed: step, success) | final success (mean, min-max) | best success (mean) | final, sampled actions |",
         "|---|---|---|---|---|---|---|",
     ]
     for (n, method), seeds in sorted(curves.items()):
-        finals = [c[-1][1] for c in seeds.values()]
-        bests = [max(s for _, s in c) for c in seeds.values()]
-        steps = ", ".join(f"{c[-1][0]:,}" for c in seeds.values())
-        done = sampled[(n, method)]
-        mean_sampled = f"{np.mean(done):.2f} ({len(done)})" if done else "-"
-        lines.append(
-            f"| {n} | {method} | {len(seeds)} | {steps} | {np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f}) | {np.mean(bests):.2f} | {mean_sampled} |"
-        )
+        done = {seed: c for seed, c in seeds.items() if (n, method, seed) in finished}
+        running = ", ".join(f"s{seed}: {c[-1][0]:,}, {c[-1][1]:.2f}" for seed, c in seeds.items() if seed not in done) or "-"
+        finals = [c[-1][1] for c in done.values()]
+        bests = [max(s for _, s in c) for c in done.values()]
+        final = f"{np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f})" if done else "-"
+        best = f"{np.mean(bests):.2f}" if done else "-"
+        mean_sampled = f"{np.mean(sampled[(n, method)]):.2f}" if sampled[(n, method)] else "-"
+        lines.append(f"| {n} | {method} | {len(done)} | {running} | {final} | {best} | {mean_sampled} |")
     scale = "" if campaign.object_scale == 1.0 else f" --object-scale {campaign.object_scale:g}"
     size = "" if campaign.object_scale == 1.0 else f", objects {campaign.object_scale:g} times the default size"
     (RESULTS / f"{campaign.stem}.md").write_text(
         f"{campaign.title}{size}, evaluation success rate (50 episodes, deterministic policy, random goals);\n"
-        "the last column evaluates each finished seed's final checkpoint with actions sampled from its policy.\n"
+        "success columns over the finished seeds (their last evaluation, their best one, and the last checkpoint evaluated\n"
+        "with actions sampled from the policy); seeds still training show their latest evaluation.\n"
         f"Produced by `python benchmarks/{campaign.name}.py{scale}`.\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))
