@@ -3,7 +3,9 @@ metrics.csv under ``benchmarks/results/probes/<name>/`` (no checkpoints), drawn 
 
 ``python benchmarks/probes.py --keep NAME RUN_DIR`` copies a finished (or stopped) ``coil train``
 run's record in; ``python benchmarks/probes.py`` redraws ``benchmarks/results/probes.png`` from
-the records listed in ``PROBES`` (name, label). Usage::
+the records listed in ``PROBES`` (name, label), and ``benchmarks/results/probes_oracle.png`` from
+``ORACLE_PROBES``, the SAC settings tried on the oracle reward with boxes 1.5x, beside the x1.5
+campaign's oracle run with the defaults. Usage::
 
     python benchmarks/probes.py [--keep NAME RUN_DIR]
 """
@@ -27,6 +29,18 @@ PROBES = [  # (record, label in the figure); each a single seed
     ("hidden128-s1", "the defaults, layers 128 wide (--net-hidden 128), s1"),
 ]
 
+ORACLE_DEFAULTS = RESULTS / "stacking_box_x1.5_runs" / "3obj-oracle-s0"  # the campaign's run, to 150,000 steps
+ORACLE_PROBES = [  # (record, label): --method oracle --object-scale 1.5, seed 0, one option each
+    ("oracle-target-entropy-6-x1.5-s0", "--sac-target-entropy -6"),
+    ("oracle-hidden128-x1.5-s0", "--net-hidden 128"),
+    ("oracle-gamma-0.9-x1.5-s0", "--sac-gamma 0.9"),
+    ("oracle-mean-q-1-x1.5-s0", "--sac-mean-q-weight 1"),
+    ("oracle-mean-episodes-0.25-x1.5-s0", "--sac-mean-episodes 0.25"),
+    ("oracle-updates-per-step-2-x1.5-s0", "--sac-updates-per-step 2"),
+    ("oracle-target-action-mean-x1.5-s0", "--sac-target-action mean"),
+    ("oracle-fourier-4-x1.5-s0", "--net-fourier-octaves 4"),
+]
+
 
 def keep(name: str, run_dir: Path) -> Path:
     out = RESULTS / "probes" / name
@@ -44,6 +58,10 @@ def main() -> None:
         print("kept", keep(args.keep[0], Path(args.keep[1])))
     kept = [(RESULTS / "probes" / name, label) for name, label in PROBES if (RESULTS / "probes" / name / "metrics.csv").exists()]
     png = plot_runs([d for d, _ in kept], RESULTS / "probes.png", [label for _, label in kept])
+    print("wrote", png)
+    oracle = [(ORACLE_DEFAULTS, "oracle, the defaults (x1.5 campaign)")]
+    oracle += [(RESULTS / "probes" / name, label) for name, label in ORACLE_PROBES if (RESULTS / "probes" / name / "metrics.csv").exists()]
+    png = plot_runs([d for d, _ in oracle], RESULTS / "probes_oracle.png", [label for _, label in oracle])
     print("wrote", png)
 
 
