@@ -84,7 +84,8 @@ class NetConfig:
         "K > 0 also gives every object token sin and cos of its relative x, y columns (the egocentric and "
         "goal-relative ones) at wavelengths 8, 4, ..., 8 / 2^(K-1) observation units (Fourier features, Tancik et al. "
         "2020): a ReLU network fits sharp changes over a few tenths of a unit, such as the edge of a box's footprint "
-        "where a grab starts to work, only slowly from the raw coordinates",
+        "where a grab starts to work, only slowly from the raw coordinates. Measured on Stacking Box (oracle reward, boxes "
+        "1.5x, K = 4): no gain, slower early learning",
         0,
         12,
         integer=True,
@@ -139,7 +140,9 @@ class SACConfig:
         "the next action the critics' target bootstraps from: 'sampled' (SAC: a' ~ pi, with its entropy bonus, so Q "
         "is the sampled policy's value) or 'mean' (a' = tanh(mu), no entropy term, as TD3's target without its "
         "smoothing noise: Q is the value of the mean policy that evaluation acts with, so a state where that policy "
-        "stands still or cycles, which a sampled policy leaves by chance, is worth only its own reward)",
+        "stands still or cycles, which a sampled policy leaves by chance, is worth only its own reward). Measured on "
+        "Stacking Box (oracle reward, boxes 1.5x): the mean and sampled policies then score alike, both at the "
+        "defaults' mean policy's level",
         choices=("sampled", "mean"),
     )
     updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
