@@ -39,6 +39,7 @@ ORACLE_PROBES = [  # (record, label): --method oracle --object-scale 1.5, seed 0
     ("oracle-updates-per-step-2-x1.5-s0", "--sac-updates-per-step 2"),
     ("oracle-target-action-mean-x1.5-s0", "--sac-target-action mean"),
     ("oracle-fourier-4-x1.5-s0", "--net-fourier-octaves 4"),
+    ("oracle-batch-512-x1.5-s0", "--sac-batch-size 512"),
 ]
 
 
