@@ -115,12 +115,10 @@ def run_all(campaign: Campaign, jobs, steps: int, eval_every: int, workers: int,
         print(f"stopped {campaign.run_dir(*job).name} at step {last_step(campaign.run_dir(*job))}", flush=True)
 
 
-def sampled_success(path: Path, steps: int) -> float | None:
+def sampled_success(path: Path, steps: int) -> float:
     """A finished run's final success rate with actions sampled from its policy instead of its mean
     (``coil eval --stochastic``, the training evaluation's 50 episodes), cached in the run directory
-    as ``eval_stochastic.json`` for the checkpoint's step; None for a run not yet at its last step, ``steps``."""
-    if last_step(path) < steps:
-        return None
+    as ``eval_stochastic.json`` for the checkpoint's step, the run's last, ``steps``."""
     cache = path / "eval_stochastic.json"
     cached = json.loads(cache.read_text()) if cache.exists() else None
     if cached is None or cached["step"] != steps:
@@ -139,8 +137,7 @@ def report(campaign: Campaign) -> None:
         config = json.loads((path / "config.json").read_text())["train"]
         if last_step(path) >= config["steps"]:
             finished.add((config["num_objects"], config["method"], config["seed"]))
-        if (x := sampled_success(path, config["steps"])) is not None:
-            sampled[(config["num_objects"], config["method"])].append(x)
+            sampled[(config["num_objects"], config["method"])].append(sampled_success(path, config["steps"]))
         for r in csv.DictReader((path / "metrics.csv").open()):
             rows.append(
                 {

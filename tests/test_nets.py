@@ -191,8 +191,9 @@ def test_relative_positions_appends_x_y_minus_the_agents_then_as_then_bs():
 
 
 @pytest.mark.parametrize("encoder", ["attention", "ordered"])
-def test_goal_relative_inputs_fit_out_dim_and_keep_attention_invariant_to_the_others_order(encoder):
-    config = NetConfig(hidden=32, heads=4, goal_relative=True, encoder=encoder)
+@pytest.mark.parametrize("inputs", [{"goal_relative": True}, {"goal_relative": True, "fourier_octaves": 3}])
+def test_relative_inputs_fit_out_dim_and_keep_attention_invariant_to_the_others_order(encoder, inputs):
+    config = NetConfig(hidden=32, heads=4, encoder=encoder, **inputs)
     torch.manual_seed(0)
     net = SetEncoder(D, DA, 0, config) if encoder == "attention" else OrderedEncoder(6, D, DA, 0, config)
     obs = random_obs(5, 6)
@@ -213,16 +214,3 @@ def test_fourier_features_follow_the_relative_columns_at_halving_wavelengths():
     angles = [2 * math.pi * v / wavelength for v in (dx, dy) for wavelength in (8.0, 4.0)]  # x at L = 8, 4; then y
     expected = [4.0, -1.0, 8.0, dx, dy] + [math.sin(t) for t in angles] + [math.cos(t) for t in angles]
     torch.testing.assert_close(out[0, 1], torch.tensor(expected))
-
-
-@pytest.mark.parametrize("encoder", ["attention", "ordered"])
-def test_fourier_inputs_fit_out_dim_and_keep_attention_invariant_to_the_others_order(encoder):
-    config = NetConfig(hidden=32, heads=4, goal_relative=True, fourier_octaves=3, encoder=encoder)
-    torch.manual_seed(0)
-    net = SetEncoder(D, DA, 0, config) if encoder == "attention" else OrderedEncoder(6, D, DA, 0, config)
-    obs = random_obs(5, 6)
-    with torch.no_grad():
-        expected = net(obs)
-        assert expected.shape[-1] == net.out_dim
-        if encoder == "attention":
-            torch.testing.assert_close(net(permute_others(obs, 1)), expected, atol=1e-5, rtol=1e-5)

@@ -73,11 +73,9 @@ def compute_loss_q(critic, critic_target, actor, actor_encoder, batch: Batch, re
     last = batch if last is None else last
     with torch.no_grad():
         next_obs = last.next_obs
+        a_next, logp_next = actor(actor_encoder(next_obs), deterministic=mean_target, generator=generator)  # (B, A), (B,) or None
         if mean_target:
-            a_next, _ = actor(actor_encoder(next_obs), deterministic=True)  # (B, A)
-            logp_next = torch.zeros_like(reward)
-        else:
-            a_next, logp_next = actor(actor_encoder(next_obs), generator=generator)  # (B, A), (B,)
+            logp_next = torch.zeros_like(reward)  # the mean policy's value: no entropy term
         q1_t, q2_t = critic_target(next_obs, a_next)  # (B,) each
         q_next = torch.min(q1_t, q2_t) if model_reward is None else torch.min(q1_t, q2_t) + model_reward(next_obs, a_next)
         target = reward + gamma * (1.0 - last.done) * (q_next - alpha * logp_next)  # (B,)
