@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coil.cli import plot_runs
+from coil.cli import draw_curves
 
 RESULTS = Path(__file__).parent / "results"
 BASELINES = ("sparse-gt", "forward-curiosity", "sid", "rnd")
@@ -184,8 +184,33 @@ def report(campaign: Campaign) -> None:
         f"Produced by `python benchmarks/{campaign.name}.py{scale}`.\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))
-    # one curve per method and number of objects: mean over seeds, band from lowest to highest
-    plot_runs(runs, RESULTS / f"{campaign.stem}.png")
+    plot(campaign, runs)
+
+
+def plot(campaign: Campaign, runs: list[Path]) -> None:
+    """``<stem>.png``: one panel per number of objects (the paper's Figure 3 layout), one curve per
+    method, the mean over its seeds with a band from the lowest to the highest."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels, steps = defaultdict(list), 0  # objects -> [(run, method)]; the longest run's target
+    for path in runs:
+        config = json.loads((path / "config.json").read_text())["train"]
+        panels[config["num_objects"]].append((path, config["method"]))
+        steps = max(steps, config["steps"])
+    methods = campaign.coil_methods + campaign.baselines + campaign.upper_bounds
+    colors = {method: f"C{i}" for i, method in enumerate(methods)}  # the same colour in every panel
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), sharey=True, squeeze=False)
+    size = "" if campaign.object_scale == 1.0 else f", objects {campaign.object_scale:g}x"
+    for ax, (n, members) in zip(axes[0], sorted(panels.items())):
+        draw_curves(ax, [path for path, _ in members], [method for _, method in members], colors)
+        ax.set_xlim(0, steps * 1.02)
+        ax.set_title(f"{campaign.title}, {n} objects{size}")
+    fig.tight_layout()
+    fig.savefig(RESULTS / f"{campaign.stem}.png", dpi=120)
+    plt.close(fig)
 
 
 def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -> None:

@@ -133,9 +133,10 @@ def run_label(train) -> str:
     return f"{train.method} ({train.env_id.split('/')[-1]}, {train.num_objects} objects{scale}{tuned})"
 
 
-def draw_curves(ax, run_dirs: list[Path], labels: list[str] | None = None) -> None:
+def draw_curves(ax, run_dirs: list[Path], labels: list[str] | None = None, colors: dict[str, str] | None = None) -> None:
     """Success rate against steps on ``ax``: per label (``labels``, one per run, or else
-    :func:`run_label`), the mean over its runs (seeds) and a band from the lowest to the highest."""
+    :func:`run_label`), the mean over its runs (seeds) and a band from the lowest to the highest;
+    ``colors`` fixes a label's colour (so that several panels agree)."""
     from coil.trainer import read_config, read_metrics
 
     curves = defaultdict(list)
@@ -148,7 +149,8 @@ def draw_curves(ax, run_dirs: list[Path], labels: list[str] | None = None) -> No
         length = min(len(steps) for steps, _ in runs)
         steps = np.array(runs[0][0][:length])
         values = np.array([v[:length] for _, v in runs])  # (seeds, evals)
-        line = ax.plot(steps, values.mean(0), label=f"{label}, {len(runs)} seed{'s' * (len(runs) > 1)}")[0]
+        color = (colors or {}).get(label)
+        line = ax.plot(steps, values.mean(0), color=color, label=f"{label}, {len(runs)} seed{'s' * (len(runs) > 1)}")[0]
         if len(runs) > 1:
             ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
     ax.set_xlabel("environment steps")
