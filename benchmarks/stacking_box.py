@@ -8,9 +8,10 @@ hours with two side by side, so the campaign spans sessions; see ``campaign.py``
 are kept and resumed. ``--object-scale 1.5`` runs the same campaign with boxes 1.5 times as
 large (1.05 wide instead of 0.7), in its own ``stacking_box_x1.5`` runs and results: at the
 default size what limits COIL-Forward is the approach to A (the cursor stops just off A's
-footprint), not the interaction (see the README). Usage::
+footprint), not the interaction (see the README). ``--objects 4`` (or ``3 4``) plans the paper's
+4-object setting too, in the same runs folder and table. Usage::
 
-    python benchmarks/stacking_box.py [--objects 3] [--steps 150000] [--object-scale 1.5] [--minutes 150] [--report]
+    python benchmarks/stacking_box.py [--objects 3 [4]] [--steps 150000] [--object-scale 1.5] [--minutes 150] [--report]
 """
 
 from __future__ import annotations
