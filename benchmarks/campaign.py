@@ -133,8 +133,9 @@ def report(campaign: Campaign) -> None:
     runs = sorted(p for p in campaign.runs.glob("*obj-*-s*") if (p / "metrics.csv").exists())
     rows, sampled = [], defaultdict(list)  # sampled: (objects, method) -> finished seeds' sampled-action success
     finished = set()  # (objects, method, seed) of the runs at their last step
+    configs = {}  # run -> its train config
     for path in runs:
-        config = json.loads((path / "config.json").read_text())["train"]
+        config = configs[path] = json.loads((path / "config.json").read_text())["train"]
         if last_step(path) >= config["steps"]:
             finished.add((config["num_objects"], config["method"], config["seed"]))
             sampled[(config["num_objects"], config["method"])].append(sampled_success(path, config["steps"]))
@@ -184,20 +185,20 @@ def report(campaign: Campaign) -> None:
         f"Produced by `python benchmarks/{campaign.name}.py{scale}`.\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))
-    plot(campaign, runs)
+    plot(campaign, configs)
 
 
-def plot(campaign: Campaign, runs: list[Path]) -> None:
+def plot(campaign: Campaign, configs: dict[Path, dict]) -> None:
     """``<stem>.png``: one panel per number of objects (the paper's Figure 3 layout), one curve per
-    method, the mean over its seeds with a band from the lowest to the highest."""
+    method, the mean over its seeds with a band from the lowest to the highest. ``configs``: each
+    run's train config."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     panels, steps = defaultdict(list), 0  # objects -> [(run, method)]; the longest run's target
-    for path in runs:
-        config = json.loads((path / "config.json").read_text())["train"]
+    for path, config in configs.items():
         panels[config["num_objects"]].append((path, config["method"]))
         steps = max(steps, config["steps"])
     methods = campaign.coil_methods + campaign.baselines + campaign.upper_bounds
