@@ -1,11 +1,10 @@
 """A resumable campaign of ``coil train`` runs: every method, several seeds, two runs at a time.
 
 Shared by ``stacking_box.py`` and ``magnetic_blocks.py``. Each run is a run directory
-``benchmarks/results/<stem>_runs/<N>obj-<method>-s<seed>/`` whose config.json, metrics.csv and
-checkpoint.pt are committed, so that a later session resumes it with ``coil train --resume``.
-Runs also save their replay buffer (buffer.pt, tens of MB, git-ignored): a session on the same work
-tree resumes exactly; without it the buffer refills from the current policy (a Stacking Box run
-resumed so scored 0.08 and 0.04 where its uninterrupted twin scored 0.20 and 0.18). Runs go ``--jobs`` at a time (one torch thread
+``benchmarks/results/<stem>_runs/<N>obj-<method>-s<seed>/`` whose config.json and metrics.csv are
+committed. Its checkpoint.pt and replay buffer (buffer.pt, tens of MB) stay in the work tree,
+git-ignored, so that a later session on the same work tree resumes it exactly with ``coil train
+--resume DIR --steps N``; a run with no checkpoint (a fresh clone) starts again from step 0. Runs go ``--jobs`` at a time (one torch thread
 each) until they reach ``--steps`` or the deadline, when they stop at their last checkpoint.
 ``--report`` only aggregates what exists into ``benchmarks/results/<stem>.{csv,md,png}`` (and
 evaluates each finished run once more with sampled actions, cached in its ``eval_stochastic.json``). The stem
@@ -72,11 +71,7 @@ class Campaign:
         path = self.run_dir(n, method, seed)
         coil = [sys.executable, "-m", "coil.cli", "train"]
         if (path / "checkpoint.pt").exists():
-            config = json.loads((path / "config.json").read_text())
-            if config["train"]["steps"] != steps:  # asked for a longer run: raise its target
-                config["train"]["steps"] = steps
-                (path / "config.json").write_text(json.dumps(config, indent=2) + "\n")
-            return coil + ["--resume", str(path), "--quiet"]
+            return coil + ["--resume", str(path), "--steps", str(steps), "--quiet"]
         return coil + [
             self.env_id, "--method", method, "--num-objects", str(n), "--seed", str(seed), "--steps", str(steps),
             "--eval-every", str(eval_every), "--object-scale", f"{self.object_scale:g}", "--threads", "1", "--save-buffer", "true",

@@ -5,7 +5,7 @@ zero-shot on four others (4 objects at scale 0.33 and 0.66, 6 at 1.0 and 0.66), 
 each (``--init-from``) and compared with training from scratch for the same number of steps on
 that setting. Every run uses the pre-trained run's own config (method, networks, SAC, reward),
 changing only the setting, seed, steps and directory, and is resumable across sessions like the
-campaigns (see ``campaign.py``: config.json, metrics.csv and checkpoint.pt committed, buffer.pt
+campaigns (see ``campaign.py``: config.json and metrics.csv committed, checkpoint.pt and buffer.pt
 kept in the work tree). Usage::
 
     python benchmarks/generalization.py SOURCE_RUN [--steps 200000] [--seeds 1] [--minutes 150] [--report]
@@ -49,22 +49,20 @@ class Transfer:
         return self.runs / f"{n}obj-scale{scale:g}-{start}-s{seed}"
 
     def command(self, n: int, scale: float, start: str, seed: int, steps: int, eval_every: int) -> list[str]:
-        """``coil train --resume DIR`` on a config.json written here: the source's config with this
-        job's setting (a directory with a config and no checkpoint starts from the beginning)."""
+        """``coil train --resume DIR --steps N`` where the job has a checkpoint; otherwise a new run of
+        the source's config with this job's setting (written to DIR/config.json, then trained)."""
         path = self.run_dir(n, scale, start, seed)
-        if path.joinpath(CONFIG).exists():
-            config = read_config(path)
-            config = dataclasses.replace(config, train=dataclasses.replace(config.train, steps=steps))
-        else:
-            source = read_config(self.source)
-            train = dataclasses.replace(
-                source.train, num_objects=n, object_scale=scale, seed=seed, steps=steps, eval_every=eval_every,
-                threads=1, save_buffer=True, out=str(path), init_from=str(self.source) if start == "fine-tuned" else None,
-            )  # fmt: skip
-            config = dataclasses.replace(source, train=train)
+        if path.joinpath(CHECKPOINT).exists():
+            return [sys.executable, "-m", "coil.cli", "train", "--resume", str(path), "--steps", str(steps), "--quiet"]
+        source = read_config(self.source)
+        train = dataclasses.replace(
+            source.train, num_objects=n, object_scale=scale, seed=seed, steps=steps, eval_every=eval_every,
+            threads=1, save_buffer=True, out=str(path), init_from=str(self.source) if start == "fine-tuned" else None,
+        )  # fmt: skip
         path.mkdir(parents=True, exist_ok=True)
-        path.joinpath(CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-        return [sys.executable, "-m", "coil.cli", "train", "--resume", str(path), "--quiet"]
+        path.joinpath(CONFIG).write_text(json.dumps(dataclasses.replace(source, train=train).to_dict(), indent=2) + "\n")
+        start_run = "import json, sys, coil; from coil.config import RunConfig; coil.train(RunConfig.from_dict(json.load(open(sys.argv[1]))))"
+        return [sys.executable, "-c", start_run, str(path / CONFIG)]
 
     def jobs(self, seeds: int) -> list[tuple[int, float, str, int]]:
         return [(n, scale, start, seed) for seed in range(seeds) for n, scale in SETTINGS for start in STARTS]

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import coil  # noqa: F401
-from coil.buffer import Batch, ReplayBuffer, relabel_goals
+from coil.buffer import CHANGE_QUANTILE, Batch, ReplayBuffer, largest_changes, relabel_goals
 from coil.config import BufferConfig
 
 
@@ -79,37 +79,6 @@ def test_counterfactual_b_is_a_free_object_and_a_held_b_keeps_its_state():
     assert (cf[0, :, 3] == 0).all() and len({tuple(r) for r in cf[0].tolist()}) > 10
 
 
-def test_counterfactual_b_can_be_kept_away_from_a():
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=200, min_distance=2.0))
-    rng = np.random.default_rng(0)
-    for _ in range(200):  # objects spread over [-3, 3]^2
-        objects = np.zeros((3, 4), np.float32)
-        objects[:, :2] = rng.uniform(-3, 3, (3, 2))
-        buf.add({"objects": objects, "agent": np.zeros(2, np.float32), "goal": np.array([0, 1])}, np.zeros(2, np.float32), 0.0, {"objects": objects, "agent": np.zeros(2, np.float32), "goal": np.array([0, 1])}, False)
-    o_a = torch.zeros(50, 4)
-    o_a[:, :2] = torch.from_numpy(rng.uniform(-3, 3, (50, 2)).astype(np.float32))
-    cf = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng, o_a=o_a)
-    distance = (cf[..., :2] - o_a[:, None, :2]).norm(dim=-1)
-    assert cf.shape == (50, 4, 4) and (distance >= 2.0).all()
-    anywhere = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng)  # without A: anywhere
-    assert ((anywhere[..., :2] - o_a[:, None, :2]).norm(dim=-1) < 2.0).any()
-    # 'euclidean' keeps diagonal neighbours whose squares overlap; 'chebyshev' keeps none
-    assert ((cf[..., :2] - o_a[:, None, :2]).abs().amax(dim=-1) < 2.0).any()
-    buf.config = BufferConfig(capacity=200, min_distance=2.0, distance_metric="chebyshev")
-    cf = buf.counterfactual(torch.zeros(50, 4), k=4, rng=rng, o_a=o_a)
-    assert ((cf[..., :2] - o_a[:, None, :2]).abs().amax(dim=-1) >= 2.0).all()
-
-
-def test_drawing_from_b_takes_the_row_of_each_transitions_b():
-    buf = filled(capacity=20, steps=20, draw_from="b")  # step t: goal (t % 3, (t + 1) % 3), values 1000 t + 4 i + column
-    states = buf.sample_object_states((500,), np.random.default_rng(0)).numpy()
-    t, i = states[:, 0] // 1000, (states[:, 0] % 1000) // 4
-    np.testing.assert_array_equal(i, (t + 1) % 3)
-    assert len(np.unique(t)) == 20
-    anyone = filled(capacity=20, steps=20).sample_object_states((500,), np.random.default_rng(0)).numpy()
-    assert len(np.unique((anyone[:, 0] % 1000) // 4)) == 3
-
-
 def test_gaussian_intervention_perturbs_o_b():
     buf = filled(capacity=8, steps=8, intervention="gaussian", noise_std=0.5)
     o_b = torch.arange(40, dtype=torch.float32).reshape(10, 4)
@@ -117,18 +86,6 @@ def test_gaussian_intervention_perturbs_o_b():
     assert cf.shape == (10, 200, 4)
     noise = cf - o_b[:, None]
     assert abs(noise.mean().item()) < 0.02 and noise.std().item() == pytest.approx(0.5, rel=0.05)
-
-
-def test_position_noise_moves_only_x_and_y_and_needs_them():
-    columns = ("x", "y", "z", "held")
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(intervention="gaussian", noise_std=0.5, noise_on="position"), object_columns=columns)
-    o_b = torch.tensor([[1.0, -1.0, 2.0, 0.0]]).repeat(10, 1)
-    cf = buf.counterfactual(o_b, k=200, rng=np.random.default_rng(0))
-    noise = cf - o_b[:, None]
-    assert noise[..., :2].std().item() == pytest.approx(0.5, rel=0.05)
-    assert (noise[..., 2:] == 0).all()  # B keeps its level and is not held
-    with pytest.raises(ValueError, match="'x' and 'y'"):
-        ReplayBuffer(3, 4, 2, 2, BufferConfig(intervention="gaussian", noise_on="position"))
 
 
 def test_relabelled_goals_are_uniform_over_ordered_pairs_and_leave_the_rest_of_the_row():
@@ -147,25 +104,6 @@ def test_relabelled_goals_are_uniform_over_ordered_pairs_and_leave_the_rest_of_t
     pairs, counts = np.unique(every, axis=0, return_counts=True)
     assert pairs.tolist() == [[0, 1], [0, 2], [1, 0], [1, 2], [2, 0], [2, 1]]
     assert counts.min() > 900 and counts.max() < 1100  # 1000 each, within 3 standard deviations
-
-
-def test_relabelling_to_the_held_object_makes_it_a():
-    columns = ("x", "y", "z", "held")
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(relabel_held=True, relabel_next_held=False), object_columns=columns)
-    for t in range(40):
-        obs = fake_obs(t)
-        obs["objects"][:, 3] = 0.0
-        if t % 2:  # odd steps hold object t % 3
-            obs["objects"][t % 3, 3] = 1.0
-        buf.add(obs, np.zeros(2, np.float32), float(t), fake_obs(t + 1), False)
-    batch = buf.sample(3000, np.random.default_rng(0), relabel=1.0)
-    t = batch.reward.numpy().astype(int)
-    goal = batch.goal.numpy()
-    odd = t % 2 == 1
-    np.testing.assert_array_equal(goal[odd, 0], t[odd] % 3)  # A is the held object
-    assert (goal[:, 0] != goal[:, 1]).all()
-    assert len(np.unique(goal[~odd], axis=0)) == 6  # nothing held: any pair
-    assert set(((goal[odd, 1] - goal[odd, 0]) % 3).tolist()) == {1, 2}  # B: either other object
 
 
 def held_episodes(steps: int, seed: int):
@@ -248,7 +186,7 @@ def test_hindsight_partner_is_nearest_to_a_where_it_is_next_let_go(capacity):
 
 
 def test_relabelling_with_partners_makes_the_partner_b():
-    buf, rows, _ = held_buffer(400, seed=6, relabel_partner=True)
+    buf, rows, _ = held_buffer(400, seed=6)
     batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
     hindsight = buf.hindsight()[batch.reward.numpy().astype(int)]
     goal = batch.goal.numpy()
@@ -291,7 +229,7 @@ def test_hindsight_goals_of_stacking_box_name_the_box_the_next_held_one_lands_on
 
 
 def test_relabelling_to_the_next_held_object_makes_it_a():
-    buf, rows, _ = held_buffer(400, seed=5, relabel_next_held=True)
+    buf, rows, _ = held_buffer(400, seed=5)
     batch = buf.sample(4000, np.random.default_rng(0), relabel=1.0)
     a = buf.hindsight()[:, 0][batch.reward.numpy().astype(int)]  # rows are stored in step order here
     goal = batch.goal.numpy()
@@ -337,63 +275,6 @@ def test_buffer_config_is_validated(kwargs, match):
         BufferConfig(**kwargs)
 
 
-def test_sequences_follow_an_episode_and_stop_where_it_ends():
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=40))
-    for t in range(30):  # terminated after step 9; truncated after step 19 (the next row starts elsewhere)
-        nxt = fake_obs(t + 1) if t != 19 else fake_obs(500)
-        buf.add(fake_obs(t), np.array([t, -t], np.float32), float(t), nxt, t == 9)
-    batch, valid = buf.sample_sequences(64, 4, np.random.default_rng(0))
-    assert batch.objects.shape == (4 * 64, 3, 4) and valid.shape == (64, 4) and valid.dtype == torch.bool
-    t = batch.reward.view(4, 64)  # step-major: row i * 64 + j is step i of sequence j
-    for j in range(64):
-        start = int(t[0, j])
-        expected = [all(s not in (9, 19) for s in range(start, start + i)) and start + i < 30 for i in range(4)]
-        assert valid[j].tolist() == expected, start
-        for i in range(4):
-            if expected[i]:
-                assert int(t[i, j]) == start + i
-    goals = batch.goal.view(4, 64, 2)
-    assert (goals == goals[:1]).all()  # every step keeps its start's goal
-    np.testing.assert_array_equal(goals[0].numpy(), [[s % 3, (s + 1) % 3] for s in t[0].int().tolist()])
-
-
-def test_sequences_do_not_run_past_the_write_position():
-    buf = ReplayBuffer(3, 4, 2, 2, BufferConfig(capacity=10))
-    for t in range(15):  # rows hold steps 10..14 then 5..9; the newest (14) is followed by the oldest (5)
-        buf.add(fake_obs(t), np.zeros(2, np.float32), float(t), fake_obs(t + 1), False)
-    batch, valid = buf.sample_sequences(200, 2, np.random.default_rng(1))
-    starts = batch.reward[:200]
-    assert valid[starts == 14, 1].sum() == 0 and valid[starts == 9, 1].all()  # 9 -> 10 continues across the ring's end
-
-
-def test_prioritised_replay_draws_rows_in_proportion_to_their_priority():
-    """Against the definition: P(i) = (|delta_i| + eps)^alpha / sum, weights (N P(i))^-beta / max."""
-    from coil.buffer import PRIORITY_EPS
-
-    buf = filled(capacity=4, steps=4, priority=0.5, priority_correction=0.7)
-    rng = np.random.default_rng(0)
-    assert np.all(buf.priorities[:4] == 1.0)  # new rows: the largest priority so far
-    errors = np.array([0.0, 1.0, 3.0, 8.0])
-    buf.update_priorities(np.arange(4), torch.tensor(errors))
-    expected = (errors + PRIORITY_EPS) ** 0.5
-    expected /= expected.sum()
-    counts = np.zeros(4)
-    for _ in range(200):
-        batch, rows, weights = buf.sample_prioritized(500, rng)
-        counts += np.bincount(rows, minlength=4)
-        np.testing.assert_array_equal(batch.reward.numpy(), buf.reward[rows])  # the batch is those rows
-    np.testing.assert_allclose(counts / counts.sum(), expected, atol=0.005)
-    w = (4 * expected[rows]) ** -0.7
-    np.testing.assert_allclose(weights.numpy(), w / w.max(), rtol=1e-5)
-    buf.add(fake_obs(9), np.zeros(2, np.float32), 0.0, fake_obs(10), False, {"labels": np.zeros(7, bool)})
-    assert buf.priorities[0] == pytest.approx((8.0 + PRIORITY_EPS) ** 0.5)  # the newest row, at the maximum
-
-
-def test_prioritised_sampling_needs_priorities():
-    with pytest.raises(ValueError, match="priority"):
-        filled(capacity=4, steps=4).sample_prioritized(2, np.random.default_rng(0))
-
-
 def test_largest_changes_are_the_top_quantile_of_squared_change_without_velocities():
     # 200 transitions of 3 objects with columns x, vx, z: object 1 jumps in z at rows 10 and 50,
     # object 2 moves 0.5 in x at row 70; velocities change hugely everywhere and must not count
@@ -408,28 +289,29 @@ def test_largest_changes_are_the_top_quantile_of_squared_change_without_velociti
     for o, o2 in zip(objects, next_objects):
         buf.add({"objects": o, "agent": np.zeros(0), "goal": np.array([0, 1])}, [0.0], 0.0, {"objects": o2, "agent": np.zeros(0), "goal": np.array([0, 1])}, False)
     np.testing.assert_array_equal(buf.change_columns, [0, 2])
-    top = buf.change_pool(1 - 3 / 600)  # the 3 largest of 600 pairs
+    top = largest_changes(objects, next_objects, buf.change_columns, 1 - 3 / 600)  # the 3 largest of 600 pairs
     assert sorted(map(tuple, top.tolist())) == [(10, 1), (50, 1), (70, 2)]
+    np.testing.assert_array_equal(buf.change_pool(), largest_changes(objects, next_objects, buf.change_columns, CHANGE_QUANTILE))
     # the pool is what a hand loop over every pair finds
     score = {(t, k): (next_objects[t, k, 0] - objects[t, k, 0]) ** 2 + (next_objects[t, k, 2] - objects[t, k, 2]) ** 2 for t in range(200) for k in range(3)}
     cut = np.quantile(list(score.values()), 0.9)
     expected = sorted(p for p, v in score.items() if v >= cut)
-    assert sorted(map(tuple, buf.change_pool(0.9).tolist())) == expected
+    assert sorted(map(tuple, largest_changes(objects, next_objects, buf.change_columns, 0.9).tolist())) == expected
 
 
 def test_change_rich_batches_put_the_changed_object_as_a_and_another_as_b():
     rng = np.random.default_rng(1)
-    buf = ReplayBuffer(3, 2, 1, 1, BufferConfig(capacity=500), object_columns=("x", "y"))
+    buf = ReplayBuffer(3, 2, 1, 1, BufferConfig(capacity=650), object_columns=("x", "y"))
     moved = {}
-    for t in range(500):
+    for t in range(650):  # 1,950 (row, object) pairs: the top 0.5% are the 10 moves
         o = rng.normal(size=(3, 2)).astype(np.float32)
         o2 = o.copy()
-        if t % 50 == 7:  # one object in ten rows makes a large move
+        if t % 65 == 7:  # one object in ten rows makes a large move
             moved[t] = t % 3
             o2[t % 3, 0] += 5.0
         goal = np.array([t % 3, (t + 1) % 3]) if t % 2 else np.array([(t + 2) % 3, t % 3])  # half of them have the mover as B
         buf.add({"objects": o, "agent": np.zeros(1), "goal": goal}, [0.0], 0.0, {"objects": o2, "agent": np.zeros(1), "goal": goal}, False)
-    batch = buf.sample(400, np.random.default_rng(2), changes=0.25, change_quantile=1 - 10 / 1500)
+    batch = buf.sample(400, np.random.default_rng(2), changes=0.25)
     first = 100
     rows = (batch.next_objects[:first] - batch.objects[:first])[..., 0].abs().argmax(1)  # the object that moved
     a, b = batch.goal[:first, 0], batch.goal[:first, 1]

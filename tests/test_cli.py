@@ -78,7 +78,7 @@ def test_train_eval_plot_round_trip(tmp_path, capsys):
     assert main(["eval", str(run), "--episodes", "2", "--num-objects", "5"]) == 0
     evaluated = json.loads(capsys.readouterr().out)
     assert evaluated["num_objects"] == 5 and 0.0 <= evaluated["success_rate"] <= 1.0  # same weights, more objects
-    assert evaluated["policy"] == "deterministic"
+    assert evaluated["policy"] == "deterministic" and evaluated["return"] >= 0.0  # Sparse-GT's return: steps in interaction
     assert main(["eval", str(run), "--episodes", "1", "--stochastic"]) == 0
     assert json.loads(capsys.readouterr().out)["policy"] == "stochastic"
 
@@ -89,6 +89,14 @@ def test_train_eval_plot_round_trip(tmp_path, capsys):
 
     assert main(["train", "--resume", str(run), "--quiet"]) == 0  # already complete: nothing to add
     assert json.loads(capsys.readouterr().out)["step"] == 160
+    assert main(["train", "--resume", str(run), "--steps", "240", "--quiet"]) == 0  # extend it
+    assert json.loads(capsys.readouterr().out)["step"] == 240
+    with (run / "metrics.csv").open() as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == [80, 160, 240]
+    assert json.loads((run / "config.json").read_text())["train"]["steps"] == 240
+    assert main(["train", "--resume", str(run), "--steps", "320", "--sac-gamma", "0.9", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "only --steps" in err and "--sac-gamma" in err and err.count("\n") == 1
     assert main(["eval", str(tmp_path)]) == 2
     assert "not a coil run directory" in capsys.readouterr().err
 

@@ -3,7 +3,6 @@ squashed Gaussian against torch.distributions."""
 
 from __future__ import annotations
 
-import math
 
 import pytest
 import torch
@@ -12,7 +11,7 @@ from torch.distributions.transforms import TanhTransform
 
 from coil.config import NetConfig
 from coil.buffer import Obs
-from coil.nets import Actor, FlatEncoder, ForwardModel, OrderedEncoder, SetEncoder, SuccessorFeatures, TwinCritic, relative_positions, squashed_gaussian_log_prob
+from coil.nets import Actor, FlatEncoder, ForwardModel, SetEncoder, SuccessorFeatures, TwinCritic, egocentric, squashed_gaussian_log_prob
 
 D, DA, ACT = 9, 8, 4
 CFG = NetConfig(hidden=32, heads=4, attention_layers=2, mlp_layers=2)
@@ -99,20 +98,6 @@ def test_other_objects_do_change_the_output():
         assert (net(obs) - net(Obs(moved, obs.agent, obs.goal))).abs().min() > 1e-6
 
 
-def test_masked_objects_are_ignored():
-    torch.manual_seed(0)
-    enc = SetEncoder(D, DA, 0, CFG)
-    obs = random_obs(4, 5)
-    goal = torch.tensor([[0, 1]] * 4)
-    obs = Obs(obs.objects, obs.agent, goal)
-    mask = torch.tensor([[True, True, True, False, False]] * 4)
-    padded = obs.objects.clone()
-    padded[:, 3:] = 100.0  # whatever sits in masked rows does not matter
-    with torch.no_grad():
-        small = enc(Obs(obs.objects[:, :3], obs.agent, goal))
-        torch.testing.assert_close(enc(Obs(padded, obs.agent, goal), mask=mask), small, atol=1e-5, rtol=1e-5)
-
-
 def test_squashed_gaussian_log_prob_matches_torch_distributions():
     g = torch.Generator().manual_seed(0)
     mu = torch.randn(64, 3, generator=g) * 2
@@ -147,18 +132,6 @@ def test_flat_encoder_for_plain_observations():
     torch.testing.assert_close(out[:, :3], obs.objects[:, 0])
 
 
-def test_ordered_encoder_puts_a_then_b_then_the_others_by_index():
-    enc = OrderedEncoder(5, 3, 2, 1, NetConfig(encoder="ordered"))
-    objects, agent = torch.randn(6, 5, 3), torch.randn(6, 2)
-    goal = torch.tensor([[0, 1], [4, 2], [3, 0], [1, 4], [2, 3], [4, 0]])
-    out = enc(Obs(objects, agent, goal), torch.ones(6, 1))
-    assert out.shape == (6, enc.out_dim) and enc.out_dim == 5 * (3 + 2) + 2 + 1
-    for r, (a, b) in enumerate(goal.tolist()):
-        order = [a, b] + [i for i in range(5) if i not in (a, b)]
-        rows = [torch.cat([objects[r, i], objects[r, i, :2] - agent[r]]) for i in order]  # egocentric columns last
-        torch.testing.assert_close(out[r], torch.cat(rows + [agent[r], torch.ones(1)]))
-
-
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -166,7 +139,6 @@ def test_ordered_encoder_puts_a_then_b_then_the_others_by_index():
         ({"hidden": 0}, "hidden"),
         ({"attention_layers": 0}, "attention_layers"),
         ({"mlp_layers": 1.5}, "integer"),
-        ({"fourier_octaves": 2, "egocentric": False}, "relative columns"),
     ],
 )
 def test_net_config_is_validated(kwargs, match):
@@ -174,43 +146,8 @@ def test_net_config_is_validated(kwargs, match):
         NetConfig(**kwargs)
 
 
-def test_relative_positions_appends_x_y_minus_the_agents_then_as_then_bs():
+def test_egocentric_columns_are_x_y_minus_the_agents():
     objects = torch.tensor([[[1.0, 2.0, 7.0], [4.0, -1.0, 8.0], [0.5, 0.5, 9.0]]])  # (1, 3, 3): x, y, something
-    agent = torch.tensor([[1.0, 1.0]])
-    goal = torch.tensor([[1, 2]])  # A is object 1 at (4, -1), B object 2 at (0.5, 0.5)
-    out = relative_positions(objects, agent, goal, to_agent=True, to_goal=True)
-    expected = torch.tensor(
-        [
-            [1.0, 2.0, 7.0, 0.0, 1.0, -3.0, 3.0, 0.5, 1.5],
-            [4.0, -1.0, 8.0, 3.0, -2.0, 0.0, 0.0, 3.5, -1.5],
-            [0.5, 0.5, 9.0, -0.5, -0.5, -3.5, 1.5, 0.0, 0.0],
-        ]
-    )
-    torch.testing.assert_close(out[0], expected)
-    torch.testing.assert_close(relative_positions(objects, agent, goal, to_agent=False, to_goal=False), objects)
-
-
-@pytest.mark.parametrize("encoder", ["attention", "ordered"])
-@pytest.mark.parametrize("inputs", [{"goal_relative": True}, {"goal_relative": True, "fourier_octaves": 3}])
-def test_relative_inputs_fit_out_dim_and_keep_attention_invariant_to_the_others_order(encoder, inputs):
-    config = NetConfig(hidden=32, heads=4, encoder=encoder, **inputs)
-    torch.manual_seed(0)
-    net = SetEncoder(D, DA, 0, config) if encoder == "attention" else OrderedEncoder(6, D, DA, 0, config)
-    obs = random_obs(5, 6)
-    with torch.no_grad():
-        expected = net(obs)
-        assert expected.shape[-1] == net.out_dim
-        if encoder == "attention":  # the ordered encoder sorts the others by index, so only the attention is invariant
-            torch.testing.assert_close(net(permute_others(obs, 1)), expected, atol=1e-5, rtol=1e-5)
-
-
-def test_fourier_features_follow_the_relative_columns_at_halving_wavelengths():
-    objects = torch.tensor([[[1.0, 2.0, 7.0], [4.0, -1.0, 8.0]]])  # (1, 2, 3)
-    agent = torch.tensor([[1.0, 1.0]])
-    goal = torch.tensor([[1, 0]])
-    out = relative_positions(objects, agent, goal, to_agent=True, to_goal=False, octaves=2)
-    assert out.shape == (1, 2, 3 + 2 + 2 * 2 * 2)
-    dx, dy = 3.0, -2.0  # object 1 minus the agent
-    angles = [2 * math.pi * v / wavelength for v in (dx, dy) for wavelength in (8.0, 4.0)]  # x at L = 8, 4; then y
-    expected = [4.0, -1.0, 8.0, dx, dy] + [math.sin(t) for t in angles] + [math.cos(t) for t in angles]
-    torch.testing.assert_close(out[0, 1], torch.tensor(expected))
+    agent = torch.tensor([[1.0, 1.0, 5.0]])
+    expected = torch.tensor([[1.0, 2.0, 7.0, 0.0, 1.0], [4.0, -1.0, 8.0, 3.0, -2.0], [0.5, 0.5, 9.0, -0.5, -0.5]])
+    torch.testing.assert_close(egocentric(objects, agent)[0], expected)

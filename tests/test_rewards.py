@@ -11,6 +11,7 @@ import pytest
 import torch
 
 import coil  # noqa: F401
+from coil.analysis import pilot_play
 from coil.config import BufferConfig, NetConfig, RewardConfig, SACConfig
 from coil.envs.pilots import stacking_pilot
 from coil.rewards import (
@@ -23,7 +24,6 @@ from coil.rewards import (
     make_reward,
     oracle_reward,
     oracle_table,
-    pilot_play,
     prediction_error,
     sf_td_target,
 )
@@ -82,7 +82,7 @@ def test_running_scale_brings_rewards_to_unit_rms():
 def pilot_data(steps: int, num_objects: int = 3, seed: int = 0):
     """Stacking Box transitions, most from the noisy pilot (so interactions happen), some random."""
     env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
-    return env, pilot_play(env, steps, seed, pilot_fraction=0.7, oracle_samples=0)
+    return env, pilot_play(env, steps, seed, pilot_fraction=0.7, oracle_samples=0)  # (coil.analysis)
 
 
 @pytest.fixture(scope="module")
@@ -126,53 +126,24 @@ def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
     assert r[on_b].mean() > 5 * r[~on_b].mean()
 
 
-def test_predicted_forward_target_leaves_out_the_models_own_error(data):
+def test_with_a_counterfactual_equal_to_the_facts_coil_forward_is_the_models_own_error(data):
     """With a counterfactual identical to the facts (gaussian intervention of zero noise), B cannot
-    matter: the reward against the factual prediction is exactly 0, while the paper's reward
-    against the observed next state is the model's prediction error (Forward-Curiosity's reward)."""
+    matter: the paper's reward against the observed next state is then the model's prediction
+    error, Forward-Curiosity's reward."""
     env, buf = data
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
     same = dataclasses.replace(buf.config, intervention="gaussian", noise_std=0.0)
     buf.config, saved = same, buf.config
     try:
         batch = buf.sample(256, np.random.default_rng(3))
-        rewards = {}
-        for target in ("observed", "predicted"):
-            config = RewardConfig(normalize=False, forward_target=target)
-            torch.manual_seed(5)
-            reward = make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, config, seed=0)
-            rewards[target] = reward(batch)
+        torch.manual_seed(5)
+        coil_forward = make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(normalize=False), seed=0)(batch)
         torch.manual_seed(5)
         curiosity = make_reward("forward-curiosity", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(normalize=False), seed=0)
     finally:
         buf.config = saved
-    assert rewards["predicted"].abs().max() < 1e-10
-    torch.testing.assert_close(rewards["observed"], curiosity(batch))  # the same untrained model
-    assert rewards["observed"].mean() > 1e-3
-
-
-def test_reward_columns_compare_only_the_named_columns_of_a(data):
-    """With ``columns='x,y'`` Forward-Curiosity is the same model's squared error over x and y
-    alone, and the successor features' cumulant (their output) has one entry per named column."""
-    env, buf = data
-    agent = SAC(env.observation_space, env.action_space, SACConfig(), NET, seed=0)
-    batch = buf.sample(256, np.random.default_rng(4))
-    rewards = {}
-    for columns in ("all", "x,y"):
-        torch.manual_seed(6)
-        reward = make_reward("forward-curiosity", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(normalize=False, columns=columns))
-        rewards[columns] = reward(batch)
-    with torch.no_grad():
-        error = (gather_object(batch.next_objects, batch.goal[:, 0]) - reward.model(batch.obs, batch.action)) ** 2  # (B, D), x and y first
-    torch.testing.assert_close(rewards["x,y"], error[:, :2].sum(-1))
-    torch.testing.assert_close(rewards["all"], error.sum(-1))
-    sf = make_reward("coil-sf", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(columns="x,y,z,held"))
-    assert sf.psi(batch.obs, batch.action).shape == (256, 4)
-    assert sf(batch).shape == (256,)
-    with pytest.raises(ValueError, match="'angle'"):
-        make_reward("coil-forward", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig(columns="x,angle"))
-    with pytest.raises(ValueError, match="columns"):
-        RewardConfig(columns="x,x")
+    torch.testing.assert_close(coil_forward, curiosity(batch))  # the same untrained model
+    assert coil_forward.mean() > 1e-3
 
 
 def test_unknown_method_is_rejected(data):
@@ -199,9 +170,7 @@ def test_oracle_is_positive_when_a_rests_on_b_and_exactly_zero_when_they_are_apa
     elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0], [-2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
     state = env.get_state()
     next_obs = env.step(idle)[0]
-    assert oracle_reward(scratch, state, idle, next_obs, 0, 1, elsewhere) >= 1.0  # A falls a level
-    z = env.object_columns.index("z")  # over the level alone: exactly (1 - 0)^2 for every counterfactual
-    assert oracle_reward(scratch, state, idle, next_obs, 0, 1, elsewhere, columns=[z]) == 1.0
+    assert oracle_reward(scratch, state, idle, next_obs, 0, 1, elsewhere) >= 1.0  # A falls a level: (1 - 0)^2 in z alone
     # the goal (0, 2): box 2 is nowhere near A, so moving it changes nothing for A, exactly
     state = env.get_state()
     next_obs = env.step(idle)[0]
@@ -332,63 +301,6 @@ def test_intervene_leaves_the_original_snapshot_untouched():
     assert state["support"][0] == 1 and moved["support"][0] == -1
     np.testing.assert_allclose(moved["xy"][1], [2.0, 2.0])
     assert not np.allclose(state["xy"][1], [2.0, 2.0])
-
-
-def test_spearman_matches_a_direct_computation():
-    from coil.rewards import spearman
-
-    rng = np.random.default_rng(0)
-    x = rng.normal(size=200)
-    y = x + rng.normal(size=200)
-    # without ties, Spearman is Pearson on the ranks
-    rx, ry = np.argsort(np.argsort(x)), np.argsort(np.argsort(y))
-    assert spearman(x, y) == pytest.approx(np.corrcoef(rx, ry)[0, 1], abs=1e-12)
-    assert spearman(x, x**3) == pytest.approx(1.0) and spearman(x, -x) == pytest.approx(-1.0)
-    # ties share their average rank: a constant against anything has no correlation
-    assert spearman(np.zeros(10), np.arange(10)) == 0.0
-    assert spearman([0, 0, 1, 1], [0, 0, 1, 1]) == pytest.approx(1.0)
-
-
-@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "coil/MagneticBlocks-v0"])
-def test_pilot_play_records_interactions_and_their_exact_reward(env_id):
-    env = gym.make(env_id, num_objects=3)
-    buf = pilot_play(env, 450, seed=0, pilot_fraction=1.0, oracle_samples=2)
-    n = len(buf)
-    onset, held_a, oracle = buf.extras["onset"][:n], buf.extras["held_a"][:n], buf.extras["oracle"][:n]
-    assert n == 450 and onset.any() and held_a.any()
-    assert np.isfinite(oracle).all() and (oracle >= 0).all()
-    # an interaction begins where B's whereabouts matter for A: there the exact reward is positive
-    assert (oracle[onset] > 0).all()
-    # the flags agree with the observations: the held flag of A is column 5 (SB) or 7 (MB)
-    goal_a = buf.goal[:n, 0]
-    held_column = {"coil/StackingBox-v0": 5, "coil/MagneticBlocks-v0": 7}[env_id]
-    np.testing.assert_array_equal(held_a, buf.next_objects[np.arange(n), goal_a, held_column] > 0.5)
-
-
-def test_pilot_play_draws_counterfactuals_with_the_given_buffer_config():
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
-    # B "moved" by zero noise is B put on the floor where it is: nothing changes while every box is on the floor
-    still = BufferConfig(intervention="gaussian", noise_std=0.0)
-    buf = pilot_play(env, 300, seed=0, pilot_fraction=1.0, oracle_samples=2, buffer_config=still)
-    assert buf.config == dataclasses.replace(still, capacity=300)
-    flat = (buf.objects[:300, :, 2] == 0).all(1) & (buf.next_objects[:300, :, 2] == 0).all(1)
-    assert flat.sum() > 50
-    np.testing.assert_array_equal(buf.extras["oracle"][:300][flat], 0.0)
-    moved = pilot_play(env, 300, seed=0, pilot_fraction=1.0, oracle_samples=2)  # the default draws B from the buffer
-    assert moved.extras["oracle"][:300][flat].max() > 0.1
-
-
-def test_pilot_play_records_magnetic_blocks_labels_of_the_next_state():
-    env = gym.make("coil/MagneticBlocks-v0", num_objects=3)
-    buf = pilot_play(env, 300, seed=1, pilot_fraction=1.0, oracle_samples=0)
-    names = env.unwrapped.LABELS
-    labels = buf.extras["labels"][: len(buf)]
-    assert labels.shape == (300, len(names)) and "oracle" not in buf.extras
-    np.testing.assert_array_equal(labels[:, names.index("Grab-A")], buf.extras["held_a"][:300])
-    onset = buf.extras["onset"][:300]
-    assert onset.any() and labels[onset, names.index("Connect-AB")].all()
-    # No-Event is exactly "no other label"
-    np.testing.assert_array_equal(labels[:, 0], ~labels[:, 1:].any(axis=1))
 
 
 def test_settled_counterfactual_levels_match_the_simulators_intervention():

@@ -255,9 +255,9 @@ def check_invariants(env, obs, info):
     assert info["is_success"] == (support[obs["goal"][0]] == obs["goal"][1])
 
 
-@pytest.mark.parametrize("num_objects, object_size", [(3, 1.0), (8, 1.0), (6, 1.5), (4, 0.5)])
-def test_invariants_hold_under_long_random_play(num_objects, object_size):
-    env = gym.make("coil/StackingBox-v0", num_objects=num_objects, object_size=object_size)
+@pytest.mark.parametrize("num_objects, object_scale", [(3, 1.0), (8, 1.0), (6, 1.5), (4, 0.5)])
+def test_invariants_hold_under_long_random_play(num_objects, object_scale):
+    env = gym.make("coil/StackingBox-v0", num_objects=num_objects, object_scale=object_scale)
     rng = np.random.default_rng(num_objects)
     obs, info = env.reset(seed=num_objects)
     stacked = 0
@@ -284,19 +284,19 @@ def test_pilot_stacks_a_on_b_from_random_layouts(num_objects):
     assert successes >= 38
 
 
-@pytest.mark.parametrize("object_size", [0.25, 1.0, 1.5])
-def test_object_size_scales_the_boxes(object_size):
-    env = gym.make("coil/StackingBox-v0", object_size=object_size).unwrapped
+@pytest.mark.parametrize("object_scale", [0.25, 1.0, 1.5])
+def test_object_scale_scales_the_boxes(object_scale):
+    env = gym.make("coil/StackingBox-v0", object_scale=object_scale).unwrapped
     env.reset(seed=0)
-    assert env.half == pytest.approx(sb.BOX_HALF * object_size)
+    assert env.half == pytest.approx(sb.BOX_HALF * object_scale)
     vertices = env._boxes[0].fixtures[0].shape.vertices
     assert np.ptp(np.array(vertices)[:, 0]) == pytest.approx(2 * env.half, rel=1e-5)
 
 
-@pytest.mark.parametrize("object_size", [0.0, 0.2, 3.0, float("nan")])
-def test_bad_object_size(object_size):
-    with pytest.raises(ValueError, match="object_size"):
-        gym.make("coil/StackingBox-v0", object_size=object_size)
+@pytest.mark.parametrize("object_scale", [0.0, 0.2, 3.0, float("nan")])
+def test_bad_object_scale(object_scale):
+    with pytest.raises(ValueError, match="object_scale"):
+        gym.make("coil/StackingBox-v0", object_scale=object_scale)
 
 
 def test_a_snapshot_with_a_stack_restores_into_a_fresh_env():

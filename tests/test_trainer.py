@@ -12,10 +12,10 @@ import pytest
 import torch
 
 import coil
-from coil.buffer import Obs, ReplayBuffer
+from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
 from coil.sac import SAC
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_agent, load_checkpoint, make_env, near_distance, read_config, reset_near, train
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_checkpoint, make_env, read_config, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -24,6 +24,12 @@ def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
         sac=SACConfig(warmup_steps=60, batch_size=32),
         net=NetConfig(hidden=16, heads=2),
     )
+
+
+def extended(run_dir, steps: int) -> RunConfig:
+    """The run's own config with a new step target, as ``coil train --resume DIR --steps N`` makes it."""
+    config = read_config(run_dir)
+    return dataclasses.replace(config, train=dataclasses.replace(config.train, steps=steps, out=str(run_dir)))
 
 
 def metrics(run_dir):
@@ -62,141 +68,69 @@ def test_every_kind_of_reward_trains(tmp_path, method):
     assert train(tiny(tmp_path / method, method=method, steps=120))["step"] == 120
 
 
-@pytest.mark.parametrize("method", ["coil-forward", "sparse-gt"])
-def test_a_run_learns_from_n_step_returns(tmp_path, method):
-    config = tiny(tmp_path / method, method=method, steps=120)
-    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, n_step=4))
-    assert train(config)["step"] == 120
-    assert load_checkpoint(tmp_path / method / CHECKPOINT)["agent"]["updates"] == 120 - 60
+def test_an_ordinary_gymnasium_env_trains_with_every_default_and_logs_its_return(tmp_path):
+    config = RunConfig(train=TrainConfig(env_id="Pendulum-v1", method="extrinsic", num_objects=None, steps=150, eval_every=150, eval_episodes=1, out=str(tmp_path / "p")))
+    config = dataclasses.replace(config, sac=SACConfig(warmup_steps=100, batch_size=32))
+    result = train(config)
+    assert result["step"] == 150 and result["success_rate"] == 0.0
+    assert -2000 < result["return"] < 0  # Pendulum's reward is a cost, 200 steps an episode
+    assert float(metrics(tmp_path / "p")[0]["return"]) == pytest.approx(result["return"], rel=1e-5)
 
 
-def test_a_run_explores_with_coloured_noise_when_asked(tmp_path):
-    def lag1(run_dir):  # autocorrelation of the collected actions after the warm-up, within episodes
-        actions = torch.load(run_dir / BUFFER, weights_only=True)["arrays"]["action"].numpy()[100:200]  # one whole episode
-        return np.mean([np.corrcoef(actions[:-1, k], actions[1:, k])[0, 1] for k in range(actions.shape[1])])
-
-    runs = {}
-    for color in (0.0, 2.0):
-        config = tiny(tmp_path / str(color), steps=240, save_buffer=True)
-        train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, noise_color=color)))
-        runs[color] = lag1(tmp_path / str(color))
-    assert abs(runs[0.0]) < 0.35 and runs[2.0] > 0.6
-
-
-def test_mean_episodes_act_with_the_policys_mean_from_the_next_episode_on(tmp_path):
-    # no gradient steps, so the checkpoint's policy is the one that collected every transition
-    config = tiny(tmp_path / "mean", steps=200, save_buffer=True)
-    train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, mean_episodes=1.0, updates_per_step=0.0)))
-    agent, _, _ = load_agent(tmp_path / "mean")
-    arrays = torch.load(tmp_path / "mean" / BUFFER, weights_only=True)["arrays"]
-    obs = Obs(arrays["objects"].float(), arrays["agent"].float(), arrays["goal"].long())
-    with torch.no_grad():
-        mean = agent.actor(agent.actor_encoder(obs), deterministic=True)[0]  # in [-1, 1], as Stacking Box's actions
-    gap = (agent.to_unit_action(arrays["action"].float()) - mean).abs().amax(dim=1)
-    assert gap[100:200].max() < 1e-5  # the second episode (steps 100-199) takes the mean
-    assert gap[60:100].min() > 1e-3  # the first samples after the warm-up (steps 60-99)
-
-
-@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "coil/MagneticBlocks-v0"])
-def test_reset_near_puts_a_within_the_distance_of_b_and_keeps_the_rest_of_the_draw(env_id):
-    env = gym.make(env_id, num_objects=3)
-    env.reset(seed=0)
-    rng, far = np.random.default_rng(0), 0
-    for _ in range(30):
-        obs = reset_near(env, rng, 1.2)
-        a, b = obs["goal"]
-        assert np.linalg.norm(obs["objects"][a, :2] - obs["objects"][b, :2]) <= 1.2 + 1e-5
-        plain = env.reset()[0]
-        a, b = plain["goal"]
-        far += np.linalg.norm(plain["objects"][a, :2] - plain["objects"][b, :2]) > 1.2
-    assert far > 10  # a plain reset usually puts them further apart
-
-
-def test_start_near_applies_to_training_episodes_only_where_the_env_has_layouts(tmp_path):
-    config = tiny(tmp_path / "near", steps=300, save_buffer=True, start_near=1.0, start_near_distance=1.2)
-    train(config)
-    arrays = torch.load(tmp_path / "near" / BUFFER, weights_only=True)["arrays"]
-    for start in (100, 200):  # the first steps of the 2nd and 3rd episodes
-        objects, goal = arrays["objects"][start].numpy(), arrays["goal"][start].numpy()
-        assert np.linalg.norm(objects[goal[0], :2] - objects[goal[1], :2]) <= 1.2 + 1e-5
-    with pytest.raises(ValueError, match="start_near"):
-        train(RunConfig(train=TrainConfig(env_id="Pendulum-v1", method="extrinsic", num_objects=None, steps=10, start_near=0.5, out=str(tmp_path / "p"))))
-
-
-def test_start_near_grow_widens_the_near_starts_to_the_whole_arena():
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
-    corners = np.linalg.norm(np.array([3.0, 3.0]) - np.array([-3.0, -3.0]))  # the arena is [-3, 3]^2
-    config = TrainConfig(start_near=1.0, start_near_distance=1.0, start_near_grow=1000)
-    assert near_distance(config, env, 0) == pytest.approx(1.0)
-    assert near_distance(config, env, 500) == pytest.approx(1.0 + 0.5 * (corners - 1.0))
-    assert near_distance(config, env, 1000) == pytest.approx(corners)
-    assert near_distance(config, env, 10**6) == pytest.approx(corners)
-    fixed = TrainConfig(start_near=1.0, start_near_distance=1.0)
-    assert near_distance(fixed, env, 10**6) == pytest.approx(1.0)
-
-
-@pytest.mark.parametrize("priority", [0.0, 0.6])
-def test_the_reward_model_learns_from_change_rich_batches_when_asked(tmp_path, monkeypatch, priority):
+def test_the_reward_model_learns_from_change_rich_batches_and_sac_from_uniform_ones(tmp_path, monkeypatch):
     calls = []
     sample = ReplayBuffer.sample
 
-    def spy(self, batch_size, rng, relabel=0.0, changes=0.0, change_quantile=0.995):
-        calls.append((changes, change_quantile))
-        return sample(self, batch_size, rng, relabel, changes, change_quantile)
+    def spy(self, batch_size, rng, relabel=0.0, changes=0.0):
+        calls.append(changes)
+        return sample(self, batch_size, rng, relabel, changes)
 
     monkeypatch.setattr(ReplayBuffer, "sample", spy)
-    config = tiny(tmp_path / "run", steps=120)
-    config = dataclasses.replace(config, reward=RewardConfig(change_batch=0.25, change_quantile=0.99), buffer=BufferConfig(priority=priority))
+    config = dataclasses.replace(tiny(tmp_path / "run", steps=120), reward=RewardConfig(change_batch=0.25))
     train(config)
     updates = 120 - 60
-    assert calls.count((0.25, 0.99)) == updates  # one change-rich batch for the model per update
-    assert len(calls) == updates * (1 if priority > 0 else 2)  # and the critics' own (uniform) batch without priorities
+    assert calls == [0.25, 0.0] * updates  # per update: the model's change-rich batch, then the critics' uniform one
+
+
+def test_a_reward_without_a_model_draws_no_model_batch(tmp_path, monkeypatch):
+    calls = []
+    sample = ReplayBuffer.sample
+    monkeypatch.setattr(ReplayBuffer, "sample", lambda self, *args: calls.append(args) or sample(self, *args))
+    train(tiny(tmp_path / "run", method="sparse-gt", steps=120))
+    assert len(calls) == 120 - 60
 
 
 def test_resume_continues_where_the_run_stopped(tmp_path):
     run = tmp_path / "run"
     train(tiny(run, steps=120, save_buffer=True))
-    # the user extends the run: more steps in its config.json, then --resume
-    config = json.loads((run / "config.json").read_text())
-    config["train"]["steps"] = 240
-    (run / "config.json").write_text(json.dumps(config))
-    result = train(tiny(run), resume=True)
+    result = train(extended(run, 240), resume=True)  # the user extends the run
     assert result["step"] == 240
     assert [int(r["step"]) for r in metrics(run)] == [120, 240]
     state = load_checkpoint(run / CHECKPOINT)
     assert state["agent"]["updates"] == 240 - 60  # the update counter carried over
     saved = torch.load(run / BUFFER, weights_only=True)
     assert saved["size"] == 240 and saved["step"] == 240  # and so did the saved replay buffer
+    assert read_config(run).train.steps == 240  # the new target is the run's own
 
 
-def test_a_prioritised_run_keeps_its_priorities_across_a_resume(tmp_path):
+def test_resume_refuses_another_config_or_a_missing_checkpoint(tmp_path):
     run = tmp_path / "run"
-    config = tiny(run, steps=120, save_buffer=True)
-    config = dataclasses.replace(config, buffer=dataclasses.replace(config.buffer, priority=0.6))
-    train(config)
-    saved = torch.load(run / BUFFER, weights_only=True)
-    priorities = saved["priorities"].numpy()
-    assert priorities.shape == (120,) and len(np.unique(priorities)) > 10  # TD errors were written back
-    loaded = coil.trainer.Run(read_config(run))
-    loaded.load_buffer_state(saved)
-    np.testing.assert_array_equal(loaded.buffer.priorities[:120], priorities)
-    assert loaded.buffer.max_priority == saved["max_priority"]
-
-
-def test_prioritised_replay_with_n_step_returns_is_a_clear_error(tmp_path):
-    config = tiny(tmp_path / "run", steps=120)
-    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, n_step=3), buffer=dataclasses.replace(config.buffer, priority=0.6))
-    with pytest.raises(ValueError, match="1-step"):
-        train(config)
+    train(tiny(run, steps=120))
+    other = extended(run, 240)
+    other = dataclasses.replace(other, sac=dataclasses.replace(other.sac, gamma=0.9))
+    with pytest.raises(ValueError, match="only the number of steps"):
+        train(other, resume=True)
+    (run / CHECKPOINT).unlink()
+    before = (run / "metrics.csv").read_text()
+    with pytest.raises(ValueError, match="no checkpoint.pt"):
+        train(extended(run, 240), resume=True)
+    assert (run / "metrics.csv").read_text() == before  # nothing lost
 
 
 def test_a_moved_run_directory_resumes_where_it_now_is(tmp_path):
     train(tiny(tmp_path / "old", steps=120))
     (tmp_path / "old").rename(tmp_path / "new")
-    config = json.loads((tmp_path / "new" / "config.json").read_text())
-    config["train"]["steps"] = 240
-    (tmp_path / "new" / "config.json").write_text(json.dumps(config))
-    assert train(tiny(tmp_path / "new"), resume=True)["out"] == str(tmp_path / "new")
+    assert train(extended(tmp_path / "new", 240), resume=True)["out"] == str(tmp_path / "new")
     assert [int(r["step"]) for r in metrics(tmp_path / "new")] == [120, 240]
     assert not (tmp_path / "old").exists()
 
@@ -257,11 +191,8 @@ def test_resume_without_the_saved_buffer_refills_it_and_an_oracle_buffer_keeps_i
     saved = torch.load(run / BUFFER, weights_only=True)
     assert saved["extras"]["oracle"].shape == (120, 3, 3)  # every goal's reward
     (run / BUFFER).unlink()
-    config = json.loads((run / "config.json").read_text())
-    config["train"]["steps"] = 240
-    (run / "config.json").write_text(json.dumps(config))
     with caplog.at_level("WARNING", logger="coil.trainer"):
-        train(tiny(run), resume=True)
+        train(extended(run, 240), resume=True)
     assert "refills from the current policy" in caplog.text
     assert torch.load(run / BUFFER, weights_only=True)["size"] == 120  # only what came after the resume
 
@@ -271,10 +202,7 @@ def test_an_evaluation_logged_after_the_last_checkpoint_is_redone_not_duplicated
     train(tiny(run, steps=120))
     with (run / "metrics.csv").open("a") as f:  # killed after logging step 240 but before its checkpoint
         f.write("240,0.5" + "," * (len(METRIC_COLUMNS) - 2) + "\n")
-    config = json.loads((run / "config.json").read_text())
-    config["train"]["steps"] = 240
-    (run / "config.json").write_text(json.dumps(config))
-    train(tiny(run), resume=True)
+    train(extended(run, 240), resume=True)
     assert [int(r["step"]) for r in metrics(run)] == [120, 240]
     assert metrics(run)[-1]["wall_s"] != ""  # the real evaluation, not the stale row (which had no wall time)
 

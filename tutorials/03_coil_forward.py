@@ -6,7 +6,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -40,7 +40,8 @@ import torch
 
 import coil  # noqa: F401
 from coil.config import NetConfig, RewardConfig
-from coil.rewards import coil_forward_reward, make_reward, pilot_play, spearman
+from coil.analysis import pilot_play, spearman
+from coil.rewards import coil_forward_reward, make_reward
 from coil.sac import observation_dims
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
@@ -52,7 +53,7 @@ torch.set_num_threads(1)
 # ## Data: play that sometimes stacks
 #
 # Random actions almost never stack A on B (tutorial 1), so the data mixes the scripted pilot, with
-# noise, and random play: `coil.rewards.pilot_play` plays each episode one way or the other. Each
+# noise, and random play: `coil.analysis.pilot_play` plays each episode one way or the other. Each
 # transition also stores, in `buffer.extras`, the simulator's exact counterfactual reward
 # (`"oracle"`, for comparison) and whether A was put on B in that step (`"onset"`).
 

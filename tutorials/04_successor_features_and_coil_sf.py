@@ -37,7 +37,8 @@ import torch
 
 import coil  # noqa: F401
 from coil.config import NetConfig, RewardConfig
-from coil.rewards import make_reward, pilot_play, pilot_policy, sf_td_target, spearman
+from coil.analysis import pilot_play, pilot_policy, spearman
+from coil.rewards import make_reward, sf_td_target
 from coil.sac import observation_dims
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
@@ -88,7 +89,7 @@ plt.show()
 #
 # COIL learns $\Psi_A$ with the set-attention network, by TD, under the current policy. Here the
 # policy is the noisy scripted pilot (the skill a learner should end up with), so $\Psi_A$ describes
-# where A goes when someone tries to stack it on B. `coil.rewards.pilot_play` collects its episodes,
+# where A goes when someone tries to stack it on B. `coil.analysis.pilot_play` collects its episodes,
 # with the exact counterfactual reward (`"oracle"`) and whether A is held (`"held_a"`) per step;
 # `pilot_policy(env)` is the pilot as the batched policy of the TD target.
 

@@ -46,9 +46,9 @@ import numpy as np
 import torch
 
 import coil  # noqa: F401
-from coil.analysis import format_table, reward_by_label
+from coil.analysis import format_table, pilot_play, pilot_policy, reward_by_label
 from coil.config import NetConfig, RewardConfig
-from coil.rewards import make_reward, pilot_play, pilot_policy
+from coil.rewards import make_reward
 from coil.sac import observation_dims
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"

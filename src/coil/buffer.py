@@ -1,4 +1,5 @@
-"""The replay buffer of factored transitions, and the counterfactual intervention on object B.
+"""The replay buffer of factored transitions, the counterfactual intervention on object B, and
+hindsight goals.
 
 COIL (AAAI-24), "Learning Interaction Skills with Counterfactual Forward Model": "an easy yet
 effective way to yield in-distribution randomization is to randomly sample an object state from
@@ -102,12 +103,13 @@ def object_columns(env) -> tuple[str, ...]:
     return tuple(getattr(env.unwrapped, "object_columns", ()))
 
 
-PRIORITY_EPS = 1e-3
-"""Added to |TD error| in prioritised replay, so that every stored transition can be drawn."""
-
 VELOCITY_COLUMNS = ("vx", "vy", "omega")
 """Object columns a change score leaves out: a push or a grab changes velocities at every step, so
 they would fill the largest changes with grabs (velocities are ten times a step's displacement)."""
+
+CHANGE_QUANTILE = 0.995
+"""A (transition, object) pair is one of the largest changes at or above this quantile of the
+change score (:func:`largest_changes`): in Stacking Box the top 0.5% hold most stackings."""
 
 
 def largest_changes(objects: np.ndarray, next_objects: np.ndarray, columns: np.ndarray, quantile: float) -> np.ndarray:
@@ -146,12 +148,6 @@ class ReplayBuffer:
         self.object_columns = tuple(object_columns)  # names of the object columns, where known (coil's envs)
         self.held_column = self.object_columns.index("held") if "held" in self.object_columns else None
         self.z_column = self.object_columns.index("z") if "z" in self.object_columns else None  # stack level
-        self.noise_mask = np.ones(object_dim, dtype=np.float32)  # the columns the gaussian intervention perturbs
-        if config.noise_on == "position":
-            if not {"x", "y"} <= set(self.object_columns):
-                raise ValueError(f"BufferConfig.noise_on='position' needs objects with 'x' and 'y' columns, got {self.object_columns}")
-            self.noise_mask[:] = 0.0
-            self.noise_mask[[self.object_columns.index("x"), self.object_columns.index("y")]] = 1.0
         self.capacity = c = config.capacity
         self.device = torch.device(device)
         self.objects = np.zeros((c, num_objects, object_dim), dtype=np.float32)
@@ -165,13 +161,10 @@ class ReplayBuffer:
         self.extras = {k: np.zeros((c, *shape), dtype=dtype) for k, (shape, dtype) in (extras or {}).items()}
         self.pos = 0  # where the next transition goes
         self.size = 0
-        # prioritised replay: each row's (|TD error| + PRIORITY_EPS)^alpha, new rows at the largest so far
-        self.priorities = np.zeros(c, dtype=np.float64) if config.priority > 0 else None
-        self.max_priority = 1.0
         # the columns of an object's change score (all but velocities) and the cached largest changes
         self.change_columns = np.array([i for i in range(object_dim) if i >= len(self.object_columns) or self.object_columns[i] not in VELOCITY_COLUMNS])
         self._adds = 0  # transitions ever added, which dates the cached arrays below
-        self._cache: dict[str, tuple] = {}  # name -> (key, adds when computed, array), see _cached
+        self._cache: dict[str, tuple] = {}  # name -> (adds when computed, array), see _cached
 
     def __len__(self) -> int:
         return self.size
@@ -196,28 +189,26 @@ class ReplayBuffer:
         self.done[i] = float(terminated)
         for k, v in (extras or {}).items():
             self.extras[k][i] = v
-        if self.priorities is not None:
-            self.priorities[i] = self.max_priority
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         self._adds += 1
 
-    def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0, changes: float = 0.0, change_quantile: float = 0.995) -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0, changes: float = 0.0) -> Batch:
         """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
-        rows gets a new goal (see :func:`relabel_goals`).
+        rows gets a hindsight goal (see :meth:`hindsight` and :func:`relabel_goals`).
 
         With ``changes`` > 0, that fraction of the rows (the first ones) comes instead from the
-        stored transitions with the largest changes of an object's state (:func:`largest_changes`
-        at ``change_quantile``, all pairs weighted equally), that object as A and the stored B as B
-        (another object where the stored B is that object): batches for the reward's model, rich
-        in the rare steps it predicts worst."""
+        stored transitions with the largest changes of an object's state (:func:`largest_changes`,
+        all pairs weighted equally), that object as A and the stored B as B (another object where
+        the stored B is that object): batches for the reward's model, rich in the rare steps it
+        predicts worst."""
         idx = self._starts(batch_size, rng)
         goal = self._goals(idx, rng, relabel)
         m = int(round(changes * batch_size))
         if m > 0:
             if self.objects.shape[1] < 2:
                 raise ValueError("change-rich batches need observations of two or more objects (A and B)")
-            pool = self.change_pool(change_quantile)
+            pool = self.change_pool()
             if len(pool):
                 pick = pool[rng.integers(0, len(pool), size=m)]
                 idx[:m] = pick[:, 0]
@@ -227,18 +218,18 @@ class ReplayBuffer:
                 goal[:m] = np.stack([a, b], axis=1)
         return self._batch(idx, goal)
 
-    def _cached(self, name: str, key, compute) -> np.ndarray:
+    def _cached(self, name: str, compute) -> np.ndarray:
         """``compute()``, an array derived from the stored rows, kept until 1% of the buffer (at
-        least 1,000 transitions) was added since it was computed or ``key`` changes."""
+        least 1,000 transitions) was added since it was computed."""
         hit = self._cache.get(name)
-        if hit is None or hit[0] != key or self._adds - hit[1] >= max(1000, self.size // 100):
-            hit = self._cache[name] = (key, self._adds, compute())
-        return hit[2]
+        if hit is None or self._adds - hit[0] >= max(1000, self.size // 100):
+            hit = self._cache[name] = (self._adds, compute())
+        return hit[1]
 
-    def change_pool(self, quantile: float) -> np.ndarray:
+    def change_pool(self) -> np.ndarray:
         """The stored (row, object) pairs with the largest changes (:func:`largest_changes`), cached."""
         n = self.size
-        return self._cached("change_pool", quantile, lambda: largest_changes(self.objects[:n], self.next_objects[:n], self.change_columns, quantile))
+        return self._cached("change_pool", lambda: largest_changes(self.objects[:n], self.next_objects[:n], self.change_columns, CHANGE_QUANTILE))
 
     def _follows(self, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
         """Whether row ``cur`` is the step after row ``prev`` in one episode: it was written, it is
@@ -261,7 +252,7 @@ class ReplayBuffer:
         for column 1). Cached: rows added since the last computation read -1."""
         if self.held_column is None:
             raise ValueError(f"hindsight goals need objects with a 'held' column, got {self.object_columns}")
-        goals = self._cached("hindsight", None, self._compute_hindsight)
+        goals = self._cached("hindsight", self._compute_hindsight)
         return goals if len(goals) == self.size else np.concatenate([goals, np.full((self.size - len(goals), 2), -1)])
 
     def _compute_hindsight(self) -> np.ndarray:
@@ -304,42 +295,6 @@ class ReplayBuffer:
         result[order] = np.stack([a, b], axis=1)
         return result
 
-    def sample_sequences(self, batch_size: int, steps: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, torch.Tensor]:
-        """``steps`` consecutive transitions from each of ``batch_size`` uniform starts (for n-step
-        returns): one Batch of ``steps * batch_size`` rows, step-major (rows ``i*B`` to ``(i+1)*B - 1``
-        are step i), every step with its start's goal (relabelled as :meth:`sample` does), and
-        ``valid`` (B, steps), True while a sequence continues its start's episode: it stops after a
-        termination and where the next stored row does not begin at this row's next state (a new
-        episode, the write position, rows not written yet)."""
-        idx = self._starts(batch_size, rng)
-        rows = (idx[None, :] + np.arange(steps)[:, None]) % self.capacity  # (steps, B)
-        valid = np.ones((steps, batch_size), dtype=bool)
-        for i in range(1, steps):
-            valid[i] = valid[i - 1] & self._follows(rows[i - 1], rows[i])
-        goal = self._goals(idx, rng, relabel)
-        return self._batch(rows.reshape(-1), np.tile(goal, (steps, 1))), self._tensor(np.ascontiguousarray(valid.T))
-
-    def sample_prioritized(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0) -> tuple[Batch, np.ndarray, torch.Tensor]:
-        """A batch drawn by priority (``BufferConfig.priority`` > 0), the rows it came from (for
-        :meth:`update_priorities`) and their importance weights (N P(i))^-beta / max, (B,)."""
-        if self.priorities is None:
-            raise ValueError("sample_prioritized needs BufferConfig.priority > 0")
-        if self.size == 0:
-            raise ValueError("cannot sample from an empty replay buffer")
-        cdf = np.cumsum(self.priorities[: self.size])
-        idx = np.minimum(np.searchsorted(cdf, rng.random(batch_size) * cdf[-1], side="right"), self.size - 1)
-        p = self.priorities[idx] / cdf[-1]
-        weights = (self.size * p) ** -self.config.priority_correction
-        weights = torch.as_tensor(weights / weights.max(), dtype=torch.float32, device=self.device)
-        return self._batch(idx, self._goals(idx, rng, relabel)), idx, weights
-
-    def update_priorities(self, idx: np.ndarray, td_error) -> None:
-        """New priorities (|TD error| + PRIORITY_EPS)^alpha for the rows ``idx`` of a prioritised batch."""
-        error = np.abs(np.asarray(td_error.detach().cpu() if isinstance(td_error, torch.Tensor) else td_error, dtype=np.float64))
-        priority = (error + PRIORITY_EPS) ** self.config.priority
-        self.priorities[idx] = priority
-        self.max_priority = max(self.max_priority, float(priority.max()))
-
     def _starts(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
@@ -348,13 +303,9 @@ class ReplayBuffer:
     def _goals(self, idx: np.ndarray, rng: np.random.Generator, relabel: float) -> np.ndarray:
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
-            held = None
-            partner = None
-            if self.config.relabel_next_held and self.held_column is not None:
-                hindsight = self.hindsight()[idx]
-                held, partner = hindsight[:, 0], (hindsight[:, 1] if self.config.relabel_partner else None)
-            elif self.config.relabel_held and self.held_column is not None:
-                held = held_object(self.objects[idx], self.held_column)
+            held = partner = None
+            if self.held_column is not None:
+                held, partner = self.hindsight()[idx].T  # (B,) each
             goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held, partner)
         return goal
 
@@ -376,43 +327,32 @@ class ReplayBuffer:
         return torch.from_numpy(array).to(self.device, non_blocking=True)
 
     def sample_object_states(self, shape: tuple[int, ...], rng: np.random.Generator) -> torch.Tensor:
-        """Object states drawn from random object rows of random stored transitions (their goal's
-        B with ``draw_from='b'``): (*shape, D)."""
+        """Object states drawn from random object rows of random stored transitions: (*shape, D)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         n = int(np.prod(shape))
         rows = rng.integers(0, self.size, size=n)
-        if self.config.draw_from == "b":  # the object that was B in that transition
-            which = self.goal[rows, 1].astype(np.int64)
-        else:
-            which = rng.integers(0, self.objects.shape[1], size=n)
+        which = rng.integers(0, self.objects.shape[1], size=n)
         return self._tensor(self.objects[rows, which].reshape(*shape, -1))
 
-    def counterfactual(
-        self, o_b: torch.Tensor, k: int, rng: np.random.Generator, o_a: torch.Tensor | None = None, o_b_next: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def counterfactual(self, o_b: torch.Tensor, k: int, rng: np.random.Generator, o_b_next: torch.Tensor | None = None) -> torch.Tensor:
         """K counterfactual states o_B~ for each row of ``o_b`` (B, D): (B, K, D).
 
-        ``'buffer'`` intervention draws in-distribution states from the buffer (any object's, or
-        with ``draw_from='b'`` the states B objects were in); ``'gaussian'`` adds noise of
-        ``noise_std`` to o_B (to its x, y only with ``noise_on='position'``); with
-        ``min_distance`` and A's states ``o_a`` (B, D), buffer draws keep that far from A in x, y.
-        Where objects can be held (a "held" column), B elsewhere is a free object (its held flag
-        0), and a held B keeps its own state: it moves with the agent,
-        so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had the
-        held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
-        over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run). A B
-        the agent grabs at this step (held in ``o_b_next``, B's states after it) stays too: moved,
-        it would leave the grab to whatever lies under it, A included (measured: grabbing B off the
-        top of A paid 7.4 per step in the exact reward, three times the stacking step, and a policy
-        learned to grab and drop B there in a loop).
+        The ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'``
+        adds noise of ``noise_std`` to o_B. Where objects can be held (a "held" column), B elsewhere
+        is a free object (its held flag 0), and a held B keeps its own state: it moves with the
+        agent, so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had
+        the held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
+        over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run). A B the
+        agent grabs at this step (held in ``o_b_next``, B's states after it) stays too: moved, it
+        would leave the grab to whatever lies under it, A included (measured: grabbing B off the
+        top of A paid 7.4 per step in the exact reward, three times the stacking step).
+        ``BufferConfig.move_held`` moves them all, as the paper's plain sampling does.
         """
-        if self.config.intervention == "buffer" and self.config.min_distance > 0 and o_a is not None:
-            o_cf = self._sample_away_from(o_a, k, rng)  # (B, K, D)
-        elif self.config.intervention == "buffer":
+        if self.config.intervention == "buffer":
             o_cf = self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
         else:
-            noise = torch.from_numpy(self.noise_mask * rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
+            noise = torch.from_numpy(rng.standard_normal((o_b.shape[0], k, o_b.shape[1]), dtype=np.float32))
             o_cf = o_b.unsqueeze(1) + self.config.noise_std * noise.to(o_b.device)  # (B, K, D)
         if self.held_column is None:
             return o_cf
@@ -423,17 +363,6 @@ class ReplayBuffer:
         if o_b_next is not None:
             held |= o_b_next[:, self.held_column] > 0.5
         return torch.where(held[:, None, None], o_b.unsqueeze(1), o_cf)  # (B, K, D)
-
-    def _sample_away_from(self, o_a: torch.Tensor, k: int, rng: np.random.Generator, tries: int = 8) -> torch.Tensor:
-        """K object states per row drawn from the buffer at least ``min_distance`` from o_a in x, y
-        (by ``distance_metric``):
-        the first K of ``tries * K`` draws that are far enough (the farthest ones if too few are)."""
-        candidates = self.sample_object_states((o_a.shape[0], tries * k), rng)  # (B, M, D)
-        offset = candidates[..., :2] - o_a[:, None, :2]  # (B, M, 2)
-        distance = offset.abs().amax(dim=-1) if self.config.distance_metric == "chebyshev" else offset.norm(dim=-1)  # (B, M)
-        near = distance < self.config.min_distance
-        order = torch.argsort(near.float() - distance * 1e-6 * near, dim=1, stable=True)[:, :k]  # far ones first, in draw order
-        return candidates.gather(1, order.unsqueeze(-1).expand(-1, -1, candidates.shape[-1]))  # (B, K, D)
 
     @classmethod
     def for_spaces(cls, observation_space, action_space, config: BufferConfig = BufferConfig(), **kwargs) -> "ReplayBuffer":

@@ -18,10 +18,8 @@ import gymnasium as gym
 import numpy as np
 
 import coil
-from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
+from coil.config import SECTIONS, RunConfig, TrainConfig
 from coil.envs.pilots import PILOTS, pilot_for
-
-SECTIONS = {"train": TrainConfig, "sac": SACConfig, "net": NetConfig, "buffer": BufferConfig, "reward": RewardConfig}
 
 
 # ----- options from the dataclasses ------------------------------------------------------------
@@ -93,10 +91,12 @@ def train_command(args: argparse.Namespace) -> dict:
     from coil.trainer import read_config, train
 
     if args.resume:
-        if any("." in k for k in vars(args)) or args.env_id:
-            raise ValueError("--resume continues a run with its own config.json; give no other options")
+        others = sorted(option_name(*k.split(".", 1)) for k in vars(args) if "." in k and k != "train.steps")
+        if others or args.env_id:
+            raise ValueError(f"--resume continues a run with its own config.json; only --steps may change it, got {', '.join(others) or args.env_id}")
         config = read_config(Path(args.resume))
-        config = dataclasses.replace(config, train=dataclasses.replace(config.train, out=args.resume))
+        steps = getattr(args, "train.steps", config.train.steps)
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, out=args.resume, steps=steps))
     else:
         config = config_from_args(args)
     result = train(config, resume=bool(args.resume), progress=not args.quiet)
@@ -245,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train a goal-conditioned skill (the default command)")
     p.add_argument("env_id", nargs="?", default=None, help=f"environment id (default: {TrainConfig.env_id})")
-    p.add_argument("--resume", metavar="DIR", default=None, help="continue the run in DIR from its checkpoint")
+    p.add_argument("--resume", metavar="DIR", default=None, help="continue the run in DIR from its checkpoint (with --steps N: up to N steps)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_config_options(p)
     p.set_defaults(handler=train_command)

@@ -32,40 +32,16 @@ def mlp(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
-FOURIER_LONGEST = 8.0  # longest wavelength of the Fourier features, in observation units
+def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor], tau: float) -> None:
+    """target <- (1 - tau) * target + tau * params, for all tensors at once (target networks)."""
+    with torch.no_grad():
+        torch._foreach_lerp_(target_params, params, tau)
 
 
-def relative_width(config: NetConfig) -> int:
-    """How many columns :func:`relative_positions` appends under ``config``."""
-    relative = (2 if config.egocentric else 0) + (4 if config.goal_relative else 0)
-    return relative * (1 + 2 * config.fourier_octaves)
-
-
-def fourier_features(x: torch.Tensor, octaves: int) -> torch.Tensor:
-    """sin and cos of 2 pi x / L for L = 8, 4, ..., 8 / 2^(octaves - 1): (..., C) -> (..., 2 * octaves * C),
-    all sines first, then all cosines."""
-    freqs = 2 * math.pi * 2.0 ** torch.arange(octaves, dtype=x.dtype, device=x.device) / FOURIER_LONGEST  # (K,)
-    angles = (x.unsqueeze(-1) * freqs).flatten(-2)  # (..., C * K)
-    return torch.cat([angles.sin(), angles.cos()], dim=-1)
-
-
-def relative_positions(objects: torch.Tensor, agent: torch.Tensor, goal: torch.Tensor, to_agent: bool, to_goal: bool, octaves: int = 0) -> torch.Tensor:
-    """Each object's row with its x, y (columns 0-1) relative to the agent's (``to_agent``) and to
-    A's and B's (``to_goal``) appended: (B, N, D) -> (B, N, D + R), R = 2 * (to_agent + 2 * to_goal);
-    with ``octaves`` K > 0 also their :func:`fourier_features` (R more columns per octave and per
-    sine and cosine)."""
-    relative = []
-    if to_agent:
-        relative.append(objects[..., :2] - agent[:, None, :2])
-    if to_goal:
-        rows = torch.arange(objects.shape[0], device=objects.device)
-        for k in (0, 1):  # A, then B
-            relative.append(objects[..., :2] - objects[rows, goal[:, k], None, :2])
-    if not relative:
-        return objects
-    if octaves:
-        relative.append(fourier_features(torch.cat(relative, dim=-1), octaves))
-    return torch.cat([objects, *relative], dim=-1)
+def egocentric(objects: torch.Tensor, agent: torch.Tensor) -> torch.Tensor:
+    """Each object's row with its x, y (columns 0-1) relative to the agent's appended:
+    (B, N, D), (B, Da) -> (B, N, D + 2)."""
+    return torch.cat([objects, objects[..., :2] - agent[:, None, :2]], dim=-1)  # (B, N, D + 2)
 
 
 class AttentionBlock(nn.Module):
@@ -81,7 +57,7 @@ class AttentionBlock(nn.Module):
         self.ff = mlp(hidden, hidden, hidden, 1)
         self.norm2 = nn.LayerNorm(hidden)
 
-    def forward(self, query: torch.Tensor, tokens: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    def forward(self, query: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
         b, nq, h = query.shape
         nk, dh = tokens.shape[1], h // self.heads
         q = self.q(query).view(b, nq, self.heads, dh)  # (B, nq, heads, dh)
@@ -89,8 +65,6 @@ class AttentionBlock(nn.Module):
         # scaled dot-product attention, written out with broadcasting: with 2 queries and a
         # handful of keys this beats batched matrix products and the fused kernels on the CPU
         scores = (q.unsqueeze(2) * k.unsqueeze(1)).sum(-1) / math.sqrt(dh)  # (B, nq, nk, heads)
-        if mask is not None:
-            scores = scores.masked_fill(~mask[:, None, :, None], float("-inf"))
         weights = scores.softmax(dim=2)  # (B, nq, nk, heads)
         a = (weights.unsqueeze(-1) * v.unsqueeze(1)).sum(2).reshape(b, nq, h)  # (B, nq, H)
         x = self.norm1(query + self.out(a))
@@ -110,8 +84,8 @@ class SetEncoder(nn.Module):
     def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
         h = config.hidden
-        self.egocentric, self.goal_relative, self.octaves = config.egocentric, config.goal_relative, config.fourier_octaves
-        object_dim += relative_width(config)
+        self.egocentric = config.egocentric
+        object_dim += 2 * config.egocentric
         # one layer each: the attention's own projections follow, so a second linear layer here
         # would only be composed with them
         self.embed_object = nn.Sequential(nn.Linear(object_dim, h), nn.ReLU())
@@ -120,11 +94,12 @@ class SetEncoder(nn.Module):
         self.blocks = nn.ModuleList(AttentionBlock(h, config.heads) for _ in range(config.attention_layers))
         self.out_dim = 2 * h
 
-    def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, obs: Obs, extra: torch.Tensor | None = None) -> torch.Tensor:
         objects, agent, goal = obs
         b, n, _ = objects.shape
         h = self.role.shape[1]
-        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative, self.octaves)  # (B, N, D + R)
+        if self.egocentric:
+            objects = egocentric(objects, agent)  # (B, N, D + 2)
         onehot = F.one_hot(goal, n).to(objects.dtype)  # (B, 2, N): which object is A, which is B
         other = 1.0 - onehot.sum(1, keepdim=True).transpose(1, 2)  # (B, N, 1)
         role = onehot.transpose(1, 2) @ self.role[:2] + other * self.role[2]  # (B, N, H)
@@ -132,35 +107,10 @@ class SetEncoder(nn.Module):
         agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)  # (B, Da + E)
         agent_token = self.embed_agent(agent_in).unsqueeze(1)  # (B, 1, H)
         keys = torch.cat([tokens, agent_token], dim=1)  # (B, N + 1, H)
-        if mask is not None:
-            mask = torch.cat([mask, torch.ones(b, 1, dtype=torch.bool, device=mask.device)], dim=1)  # (B, N + 1)
         query = tokens.gather(1, goal.unsqueeze(-1).expand(b, 2, h))  # (B, 2, H): A's and B's tokens
         for block in self.blocks:
-            query = block(query, keys, mask)  # (B, 2, H)
+            query = block(query, keys)  # (B, 2, H)
         return query.flatten(1)  # (B, 2H)
-
-
-class OrderedEncoder(nn.Module):
-    """A plain alternative to attention: the rows of A, B and the other objects (by index),
-    concatenated with the agent's (and ``extra``) for the MLP heads. Tied to one number of
-    objects and to the order of the others. Egocentric positions as in :class:`SetEncoder`."""
-
-    def __init__(self, num_objects: int, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
-        super().__init__()
-        self.egocentric, self.goal_relative, self.octaves = config.egocentric, config.goal_relative, config.fourier_octaves
-        self.out_dim = num_objects * (object_dim + relative_width(config)) + agent_dim + extra_dim
-
-    def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
-        objects, agent, goal = obs
-        b, n, _ = objects.shape
-        objects = relative_positions(objects, agent, goal, self.egocentric, self.goal_relative, self.octaves)
-        index = torch.arange(n, device=objects.device).expand(b, n)
-        is_goal = (index.unsqueeze(1) == goal.unsqueeze(-1)).any(1)  # (B, N)
-        others = (index + n * is_goal).argsort(dim=1)[:, : n - 2]  # (B, N - 2) ascending, A and B last
-        order = torch.cat([goal, others], dim=1)  # (B, N)
-        rows = objects.gather(1, order.unsqueeze(-1).expand(-1, -1, objects.shape[-1]))  # (B, N, D')
-        parts = [rows.flatten(1), agent] + ([] if extra is None else [extra])
-        return torch.cat(parts, dim=-1)  # (B, N * D' + Da + E)
 
 
 class FlatEncoder(nn.Module):
@@ -170,7 +120,7 @@ class FlatEncoder(nn.Module):
         super().__init__()
         self.out_dim = num_objects * object_dim + agent_dim + extra_dim
 
-    def forward(self, obs: Obs, extra: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, obs: Obs, extra: torch.Tensor | None = None) -> torch.Tensor:
         parts = [obs.objects.flatten(1), obs.agent] + ([] if extra is None else [extra])
         return torch.cat(parts, dim=-1)  # (B, N*D + Da + E)
 
@@ -178,8 +128,6 @@ class FlatEncoder(nn.Module):
 def make_encoder(kind: str, dims: tuple[int, int, int], extra_dim: int, config: NetConfig) -> nn.Module:
     """``kind`` 'set' (object observations) or 'mlp' (plain ones); dims = (N, D, Da)."""
     n, d, da = dims
-    if kind == "set" and config.encoder == "ordered":
-        return OrderedEncoder(n, d, da, extra_dim, config)
     if kind == "set":
         return SetEncoder(d, da, extra_dim, config)
     if kind == "mlp":
@@ -207,14 +155,12 @@ class Actor(nn.Module):
         mu, log_std = self.head(features).chunk(2, dim=-1)  # (B, A) each
         return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
-    def forward(self, features: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None, eps: torch.Tensor | None = None):
-        """An action in [-1, 1] and its log-probability (None when deterministic). ``eps`` (B, A)
-        replaces the standard normal draw (coloured exploration noise)."""
+    def forward(self, features: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None):
+        """An action in [-1, 1] and its log-probability (None when deterministic)."""
         mu, log_std = self.distribution(features)
         if deterministic:
             return torch.tanh(mu), None
-        if eps is None:
-            eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
+        eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
         u = mu + log_std.exp() * eps  # reparameterised sample
         return torch.tanh(u), squashed_gaussian_log_prob(u, mu, log_std)
 

@@ -20,17 +20,13 @@ import copy
 import dataclasses
 from collections.abc import Callable
 
-import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
 
 from coil.buffer import Batch, Obs, ReplayBuffer, object_columns
-from coil.config import METHODS, BufferConfig, NetConfig, RewardConfig
-from coil.envs.pilots import pilot_for
-from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp
-
-# ----- pure functions ------------------------------------------------------------------------
+from coil.config import METHODS, NetConfig, RewardConfig
+from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp, polyak_update
 
 
 def gather_object(objects: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -74,17 +70,17 @@ def counterfactual_objects(buffer: ReplayBuffer, objects: torch.Tensor, goal: to
     ``next_objects`` (the states after the step) tell where the agent grabs B at this step."""
     index = goal[:, 1]
     o_b_next = None if next_objects is None else gather_object(next_objects, index)
-    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng, o_a=gather_object(objects, goal[:, 0]), o_b_next=o_b_next)  # (B, K, D)
+    o_cf = buffer.counterfactual(gather_object(objects, index), k, rng, o_b_next=o_b_next)  # (B, K, D)
     out = intervene(objects, index, o_cf)
     if buffer.config.settle and buffer.z_column is not None:
         out = settle(out, objects, index, buffer.z_column, buffer.held_column)
     return out
 
 
-def coil_forward_reward(target: torch.Tensor, pred_cf: torch.Tensor) -> torch.Tensor:
-    """||o_A' - f(s~, a)||^2 averaged over K counterfactuals, with ``target`` o_A' (or the factual
-    prediction f(s, a), ``RewardConfig.forward_target``): (B, D), (B, K, D) -> (B,)."""
-    return ((target.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1)
+def coil_forward_reward(o_a_next: torch.Tensor, pred_cf: torch.Tensor) -> torch.Tensor:
+    """The reward after eq. 1, ||o_A' - f(s~, a)||^2 averaged over K counterfactuals:
+    (B, D), (B, K, D) -> (B,)."""
+    return ((o_a_next.unsqueeze(1) - pred_cf) ** 2).sum(-1).mean(1)
 
 
 def coil_sf_reward(psi: torch.Tensor, psi_cf: torch.Tensor) -> torch.Tensor:
@@ -100,24 +96,6 @@ def prediction_error(target: torch.Tensor, prediction: torch.Tensor) -> torch.Te
 def sf_td_target(phi: torch.Tensor, psi_next: torch.Tensor, done: torch.Tensor, gamma: float) -> torch.Tensor:
     """Successor-feature TD target (eq. 4): phi(o_A) + gamma * Psi_target(s', a'). (B, d) -> (B, d)."""
     return phi + gamma * (1.0 - done).unsqueeze(-1) * psi_next
-
-
-def spearman(x, y) -> float:
-    """Spearman rank correlation (average ranks for ties): how well a learned reward orders
-    transitions the way the oracle does."""
-    def ranks(v):
-        v = np.asarray(v, dtype=np.float64)
-        order = np.argsort(v, kind="mergesort")
-        r = np.empty(len(v))
-        r[order] = np.arange(len(v))
-        _, inverse, counts = np.unique(v, return_inverse=True, return_counts=True)
-        sums = np.bincount(inverse, weights=r)
-        return (sums / counts)[inverse]  # every tied value gets the mean of its ranks
-
-    rx, ry = ranks(x), ranks(y)
-    rx, ry = rx - rx.mean(), ry - ry.mean()
-    denom = np.sqrt((rx**2).sum() * (ry**2).sum())
-    return float((rx * ry).sum() / denom) if denom > 0 else 0.0
 
 
 class RunningScale(nn.Module):
@@ -136,9 +114,6 @@ class RunningScale(nn.Module):
             self.mean_square.copy_(m if self.count == 0 else (1 - self.momentum) * self.mean_square + self.momentum * m)
             self.count += 1
         return r / (self.mean_square.sqrt() + self.eps)
-
-
-# ----- the modules ---------------------------------------------------------------------------
 
 
 def _repeat_obs(obs: Obs, objects_cf: torch.Tensor) -> Obs:
@@ -166,38 +141,32 @@ def counterfactual_rows(buffer: ReplayBuffer, obs: dict, k: int, rng: np.random.
     objects = np.asarray(obs["objects"], dtype=np.float32)
     if not len(buffer):
         return objects[rng.integers(0, len(objects), k)]
-    a, b = (int(g) for g in (obs["goal"] if goal is None else goal))
+    b = int((obs["goal"] if goal is None else goal)[1])
     o = torch.as_tensor(objects, device=buffer.device)
-    return buffer.counterfactual(o[b : b + 1], k, rng, o_a=o[a : a + 1])[0].cpu().numpy()
+    return buffer.counterfactual(o[b : b + 1], k, rng)[0].cpu().numpy()
 
 
-def oracle_reward(
-    scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False, columns: list[int] | None = None
-) -> float:
+def oracle_reward(scratch_env, state: dict, action, next_obs: dict, a: int, b: int, o_b_cf: np.ndarray, move_held: bool = False) -> float:
     """The simulator's counterfactual reward (the ground truth the learned rewards estimate):
     from snapshot ``state``, put B at each of the K object rows ``o_b_cf`` (K, D), step a scratch
-    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2 (over
-    the object ``columns`` only, where given: see :func:`reward_columns`). A B held before or
-    after the step is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held`` moves
-    it): its reward is 0."""
+    copy of the env with the same ``action``, and average ||o_A' - o_A'(B elsewhere)||^2. A B held
+    before or after the step is not moved (see :meth:`ReplayBuffer.counterfactual`; ``move_held``
+    moves it): its reward is 0."""
     names = object_columns(scratch_env)
     held_next = "held" in names and next_obs["objects"][b][names.index("held")] > 0.5
     if (state.get("held") == b or held_next) and not move_held:
         return 0.0
     env = scratch_env.unwrapped
-    keep = slice(None) if columns is None else list(columns)
-    o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)[keep]
+    o_a_next = np.asarray(next_obs["objects"][a], dtype=np.float64)
     total = 0.0
     for row in o_b_cf:
         env.set_state(env.intervene(state, b, row))
         obs_cf = env.step(action)[0]
-        total += float(((o_a_next - obs_cf["objects"][a][keep]) ** 2).sum())
+        total += float(((o_a_next - obs_cf["objects"][a]) ** 2).sum())
     return total / len(o_b_cf)
 
 
-def oracle_table(
-    scratch_env, buffer: ReplayBuffer, state: dict, action, obs: dict, next_obs: dict, k: int, rng: np.random.Generator, move_held: bool = False, columns: list[int] | None = None
-) -> np.ndarray:
+def oracle_table(scratch_env, buffer: ReplayBuffer, state: dict, action, obs: dict, next_obs: dict, k: int, rng: np.random.Generator, move_held: bool = False) -> np.ndarray:
     """:func:`oracle_reward` for every goal (A, B), A != B, of the transition from ``obs`` (snapshot
     ``state``) to ``next_obs``, each pair with its own K states of B (:func:`counterfactual_rows`):
     (N, N) float32, row A, column B, zero diagonal. Stored with the transition, it gives a
@@ -208,139 +177,32 @@ def oracle_table(
         for b in range(n):
             if a != b:
                 rows = counterfactual_rows(buffer, obs, k, rng, goal=(a, b))
-                table[a, b] = oracle_reward(scratch_env, state, action, next_obs, a, b, rows, move_held, columns)
+                table[a, b] = oracle_reward(scratch_env, state, action, next_obs, a, b, rows, move_held)
     return table
 
 
-def pilot_play(
-    env,
-    steps: int,
-    seed: int = 0,
-    pilot_fraction: float = 0.6,
-    noise: float = 0.3,
-    oracle_samples: int = 4,
-    policy: Callable[[dict], np.ndarray] | None = None,
-    buffer_config: BufferConfig | None = None,
-    oracle_columns: list[int] | None = None,
-) -> ReplayBuffer:
-    """Transitions in which the goal interaction happens: each episode is played either by the env's
-    scripted pilot with Gaussian action noise (probability ``pilot_fraction``; the first always is)
-    or by uniformly random actions. A new goal every episode, as in training. ``policy`` (a function
-    of one observation, e.g. a trained agent's ``act``) plays instead of the scripted pilot.
-
-    Besides the usual arrays, ``buffer.extras`` holds per transition: ``"oracle"``, the simulator's
-    exact counterfactual reward over ``oracle_samples`` states of B (omitted when 0; it steps a
-    scratch copy of the env that many extra times), ``"onset"``, True on the step where A and B
-    start to interact (A put on B, A connected to B), ``"held_a"``, True while A is held after
-    the step, and for envs with state labels (both of coil's) ``"labels"``, the labels of the
-    state after the step in the order of ``env.unwrapped.LABELS``. ``buffer_config`` (its capacity
-    replaced by ``steps``) sets how counterfactual states of B are drawn, for the oracle here and
-    for rewards later computed on the returned buffer (a run's own, in ``coil analyze``). The data
-    the tutorials and the reward tests judge learned rewards on. ``oracle_columns`` are the object
-    columns the oracle compares (a run's ``reward.columns``; None: all)."""
-    extras = {"onset": ((), np.bool_), "held_a": ((), np.bool_)}
-    labels = getattr(env.unwrapped, "LABELS", None)
-    if labels:
-        extras["labels"] = ((len(labels),), np.bool_)
-    if oracle_samples:
-        extras["oracle"] = ((), np.float32)
-        scratch = gym.make(env.spec.id, **env.spec.kwargs) if env.spec is not None else copy.deepcopy(env)
-    config = dataclasses.replace(buffer_config or BufferConfig(), capacity=steps)
-    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, config, extras=extras, object_columns=object_columns(env))
-    pilot, rng = policy or pilot_for(env), np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    obs, info = env.reset(seed=seed)
-    use_pilot = True
-    for _ in range(steps):
-        if use_pilot:
-            action = pilot(obs) + rng.normal(0.0, noise, low.shape)
-        else:
-            action = rng.uniform(low, high)
-        action = np.clip(action, low, high).astype(np.float32)
-        a, b = (int(g) for g in obs["goal"])
-        state = env.unwrapped.get_state() if oracle_samples else None
-        next_obs, reward, terminated, truncated, next_info = env.step(action)
-        row = {"onset": bool(next_info["is_success"] and not info["is_success"]), "held_a": next_info["held"] == a}
-        if labels:
-            row["labels"] = [next_info["labels"][name] for name in labels]
-        if oracle_samples:
-            cf = counterfactual_rows(buffer, obs, oracle_samples, rng)
-            row["oracle"] = oracle_reward(scratch, state, action, next_obs, a, b, cf, config.move_held, oracle_columns)
-        buffer.add(obs, action, reward, next_obs, terminated, row)
-        obs, info = next_obs, next_info
-        if terminated or truncated:
-            obs, info = env.reset()
-            use_pilot = rng.random() < pilot_fraction
-    return buffer
-
-
-def pilot_policy(env) -> Callable[[Obs], torch.Tensor]:
-    """The env's scripted pilot as a batched policy of observation tensors, in env units: the
-    ``policy`` a successor-feature reward learns under (in place of the agent's) when the data
-    comes from :func:`pilot_play`."""
-    pilot = pilot_for(env)
-
-    def policy(obs: Obs) -> torch.Tensor:
-        rows = zip(obs.objects.cpu().numpy(), obs.agent.cpu().numpy(), obs.goal.cpu().numpy())
-        actions = [pilot({"objects": objects, "agent": agent, "goal": goal}) for objects, agent, goal in rows]
-        return torch.as_tensor(np.array(actions), dtype=torch.float32, device=obs.objects.device)
-
-    return policy
-
-
-def reward_columns(config: RewardConfig, names: tuple[str, ...]) -> list[int] | None:
-    """The indices of ``RewardConfig.columns`` among an env's object column ``names`` (None for
-    'all'); an unknown name, or names asked of an env that has none, raises ``ValueError``."""
-    wanted = config.column_names
-    if wanted is None:
-        return None
-    unknown = [name for name in wanted if name not in names]
-    if unknown:
-        raise ValueError(f"RewardConfig.columns names {unknown}, which this env's objects do not have; its columns: {list(names)}")
-    return [names.index(name) for name in wanted]
-
-
 class RewardModule(nn.Module):
-    """Base: the normalisation, an optimiser for the module's own model, the two entry points.
-    ``columns`` (from :func:`reward_columns`) are the columns of A's state the reward compares."""
+    """Base: the normalisation, an optimiser for the module's own model, the two entry points."""
 
-    def __init__(self, config: RewardConfig, columns: list[int] | None = None):
+    def __init__(self, config: RewardConfig):
         super().__init__()
         self.config = config
-        self.columns = columns
         self.scale = RunningScale(config.norm_momentum)
         self.optimizer = None  # set by modules that learn a model
-
-    def select(self, x: torch.Tensor) -> torch.Tensor:
-        """The reward's columns of object states ``x`` (..., D) -> (..., C)."""
-        return x if self.columns is None else x[..., self.columns]
 
     def _make_optimizer(self) -> None:
         params = [p for p in self.parameters() if p.requires_grad]
         self.optimizer = torch.optim.Adam(params, lr=self.config.lr) if params else None
 
     def raw(self, batch: Batch) -> torch.Tensor:
+        """The reward before normalisation: (B,)."""
         raise NotImplementedError
-
-    def raw_state_action(self, obs: Obs, action: torch.Tensor, next_objects: torch.Tensor | None = None) -> torch.Tensor:
-        """The reward as a differentiable function of the state and an action (env units), for the
-        rewards that are one (:attr:`of_state_action`): (B,). ``next_objects``, where known, tell
-        the intervention where the agent grabs B."""
-        raise ValueError(f"{type(self).__name__} is not a function of (s, a) alone")
-
-    @property
-    def of_state_action(self) -> bool:
-        """Whether :meth:`raw_state_action` exists (the reward does not need the observed next state)."""
-        return False
-
-    def scaled(self, r: torch.Tensor) -> torch.Tensor:
-        """``r`` under the current normalisation, without updating it."""
-        return r / (self.scale.mean_square.sqrt() + self.scale.eps) if self.config.normalize else r
 
     def loss(self, batch: Batch) -> torch.Tensor | None:
         return None
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """One step of the reward's own model on ``batch`` (nothing for rewards without one)."""
         loss = self.loss(batch)
         if loss is None:
             return {}
@@ -367,8 +229,8 @@ class ForwardReward(RewardModule):
 
     ``counterfactual=True``: COIL-Forward; ``False``: Forward-Curiosity."""
 
-    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, net: NetConfig, config: RewardConfig, counterfactual: bool, rng, columns=None):
-        super().__init__(config, columns)
+    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, net: NetConfig, config: RewardConfig, counterfactual: bool, rng):
+        super().__init__(config)
         n, d, da = dims
         self.model = ForwardModel(make_encoder("set", dims, action_dim, net), action_dim, d, net)
         self.buffer, self.counterfactual, self.rng = buffer, counterfactual, rng
@@ -378,26 +240,13 @@ class ForwardReward(RewardModule):
         o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
         return ((self.model(batch.obs, batch.action) - o_a_next) ** 2).sum(-1).mean()
 
-    @property
-    def of_state_action(self) -> bool:
-        return self.counterfactual and self.config.forward_target == "predicted"
-
-    def _counterfactual_predictions(self, obs: Obs, action: torch.Tensor, next_objects) -> torch.Tensor:
-        return counterfactual_outputs(self.model, self.buffer, obs, action, self.config.counterfactuals, self.rng, next_objects)  # (B, K, D)
-
-    def raw_state_action(self, obs, action, next_objects=None):
-        if not self.of_state_action:
-            return super().raw_state_action(obs, action, next_objects)
-        pred, pred_cf = self.model(obs, action), self._counterfactual_predictions(obs, action, next_objects)
-        return coil_forward_reward(self.select(pred), self.select(pred_cf))
-
     def raw(self, batch):
-        o_a_next = self.select(gather_object(batch.next_objects, batch.goal[:, 0]))  # (B, C)
+        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
         if not self.counterfactual:
-            return prediction_error(o_a_next, self.select(self.model(batch.obs, batch.action)))
-        if self.of_state_action:
-            return self.raw_state_action(batch.obs, batch.action, batch.next_objects)
-        return coil_forward_reward(o_a_next, self.select(self._counterfactual_predictions(batch.obs, batch.action, batch.next_objects)))
+            return prediction_error(o_a_next, self.model(batch.obs, batch.action))
+        k = self.config.counterfactuals
+        pred_cf = counterfactual_outputs(self.model, self.buffer, batch.obs, batch.action, k, self.rng, batch.next_objects)  # (B, K, D)
+        return coil_forward_reward(o_a_next, pred_cf)
 
 
 class SuccessorReward(RewardModule):
@@ -405,49 +254,36 @@ class SuccessorReward(RewardModule):
     reward from them: ``counterfactual=True``: COIL-SF (eq. 5) on Psi_A(s, a);
     ``False``: SID on state features Psi_A(s), ||Psi(s') - Psi(s)||^2."""
 
-    def __init__(
-        self, dims, action_dim: int, buffer: ReplayBuffer, policy: Callable[[Obs], torch.Tensor], net: NetConfig, config: RewardConfig, counterfactual: bool, rng, columns=None
-    ):
-        super().__init__(config, columns)
+    def __init__(self, dims, action_dim: int, buffer: ReplayBuffer, policy: Callable[[Obs], torch.Tensor], net: NetConfig, config: RewardConfig, counterfactual: bool, rng):
+        super().__init__(config)
         n, d, da = dims
-        self.uses_action = counterfactual
         a = action_dim if counterfactual else 0
-        self.psi = SuccessorFeatures(make_encoder("set", dims, a, net), a, d if columns is None else len(columns), net)
+        self.psi = SuccessorFeatures(make_encoder("set", dims, a, net), a, d, net)
         self.psi_target = copy.deepcopy(self.psi).requires_grad_(False)
         self.buffer, self.policy, self.counterfactual, self.rng = buffer, policy, counterfactual, rng
         self._make_optimizer()
 
     def _action(self, batch_action: torch.Tensor) -> torch.Tensor:
-        return batch_action if self.uses_action else batch_action[:, :0]
+        return batch_action if self.counterfactual else batch_action[:, :0]  # SID's features read no action
 
     def loss(self, batch):
-        phi = self.select(gather_object(batch.objects, batch.goal[:, 0]))  # (B, C): the cumulant phi(o_A) = o_A (its columns)
+        phi = gather_object(batch.objects, batch.goal[:, 0])  # (B, D): the cumulant phi(o_A) = o_A
         with torch.no_grad():
             next_obs = batch.next_obs
             a_next = self._action(self.policy(next_obs))  # a' ~ pi(. | s', g)
             target = sf_td_target(phi, self.psi_target(next_obs, a_next), batch.done, self.config.sf_gamma)
-        loss = ((self.psi(batch.obs, self._action(batch.action)) - target) ** 2).sum(-1).mean()
-        return loss
+        return ((self.psi(batch.obs, self._action(batch.action)) - target) ** 2).sum(-1).mean()
 
     def update(self, batch):
         metrics = super().update(batch)
-        with torch.no_grad():
-            torch._foreach_lerp_(list(self.psi_target.parameters()), list(self.psi.parameters()), self.config.tau)
+        polyak_update(list(self.psi.parameters()), list(self.psi_target.parameters()), self.config.tau)
         return metrics
-
-    @property
-    def of_state_action(self) -> bool:
-        return self.counterfactual
-
-    def raw_state_action(self, obs, action, next_objects=None):
-        if not self.counterfactual:
-            return super().raw_state_action(obs, action, next_objects)
-        psi_cf = counterfactual_outputs(self.psi, self.buffer, obs, action, self.config.counterfactuals, self.rng, next_objects)  # (B, K, d)
-        return coil_sf_reward(self.psi(obs, action), psi_cf)
 
     def raw(self, batch):
         if self.counterfactual:
-            return self.raw_state_action(batch.obs, batch.action, batch.next_objects)
+            k = self.config.counterfactuals
+            psi_cf = counterfactual_outputs(self.psi, self.buffer, batch.obs, batch.action, k, self.rng, batch.next_objects)  # (B, K, d)
+            return coil_sf_reward(self.psi(batch.obs, batch.action), psi_cf)
         action = self._action(batch.action)
         return prediction_error(self.psi(batch.next_obs, action), self.psi(batch.obs, action))
 
@@ -458,7 +294,7 @@ class Oracle(RewardModule):
 
     The stored ``extras["oracle"]`` is either a (B, N, N) table with every goal's reward
     (:func:`oracle_table`, what training stores, so relabelled goals are paid exactly) or a (B,)
-    reward for each transition's own goal (:func:`pilot_play`'s)."""
+    reward for each transition's own goal (:func:`coil.analysis.pilot_play`'s)."""
 
     def raw(self, batch):
         if "oracle" not in batch.extras:
@@ -473,15 +309,14 @@ class Oracle(RewardModule):
 class RND(RewardModule):
     """Random network distillation on o_A': a fixed random network and a predictor of it."""
 
-    def __init__(self, object_dim: int, net: NetConfig, config: RewardConfig, columns=None):
-        super().__init__(config, columns)
-        object_dim = object_dim if columns is None else len(columns)
+    def __init__(self, object_dim: int, net: NetConfig, config: RewardConfig):
+        super().__init__(config)
         self.target = mlp(object_dim, net.hidden, net.hidden, net.mlp_layers).requires_grad_(False)
         self.predictor = mlp(object_dim, net.hidden, net.hidden, net.mlp_layers)
         self._make_optimizer()
 
     def _errors(self, batch):
-        o_a_next = self.select(gather_object(batch.next_objects, batch.goal[:, 0]))  # (B, C)
+        o_a_next = gather_object(batch.next_objects, batch.goal[:, 0])  # (B, D)
         return prediction_error(self.target(o_a_next), self.predictor(o_a_next))
 
     def loss(self, batch):
@@ -494,16 +329,15 @@ class RND(RewardModule):
 def make_reward(method: str, dims, action_dim: int, buffer: ReplayBuffer, policy, net: NetConfig, config: RewardConfig, seed: int = 0) -> RewardModule:
     """The reward module of ``method`` (one of ``METHODS``) for observations of (N, D, Da) = dims."""
     rng = np.random.default_rng(seed + 1)
-    columns = reward_columns(config, buffer.object_columns if buffer is not None else ())
     if method in ("sparse-gt", "extrinsic"):
         # Sparse-GT is the paper's name for the env reward on coil's envs; it is not normalised
         return Extrinsic(dataclasses.replace(config, normalize=False))
     if method in ("coil-forward", "forward-curiosity"):
-        return ForwardReward(dims, action_dim, buffer, net, config, counterfactual=method == "coil-forward", rng=rng, columns=columns)
+        return ForwardReward(dims, action_dim, buffer, net, config, counterfactual=method == "coil-forward", rng=rng)
     if method in ("coil-sf", "sid"):
-        return SuccessorReward(dims, action_dim, buffer, policy, net, config, counterfactual=method == "coil-sf", rng=rng, columns=columns)
+        return SuccessorReward(dims, action_dim, buffer, policy, net, config, counterfactual=method == "coil-sf", rng=rng)
     if method == "rnd":
-        return RND(dims[1], net, config, columns)
+        return RND(dims[1], net, config)
     if method == "oracle":
-        return Oracle(config, columns)  # the columns its stored reward was computed on
+        return Oracle(config)
     raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")

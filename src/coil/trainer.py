@@ -1,8 +1,10 @@
 """The training loop of COIL (AAAI-24), "Implementation Details": collect with the goal-conditioned
 policy (a new goal (A, B) every episode), then alternately update the reward's model and the
-policy (SAC) on the sampled batch; evaluate, log, checkpoint and resume.
+policy (SAC) on the reward's output; evaluate and log.
 
-``train(config)`` (also ``coil.train``) is the Python API; ``coil train`` calls it.
+``train(config)`` (also ``coil.train``) is the Python API; ``coil train`` calls it. Everything a
+run keeps between steps (env, agent, buffer, reward, step count) lives in :class:`Run`, which also
+writes and reads its directory: ``config.json``, ``metrics.csv``, the checkpoint.
 """
 
 from __future__ import annotations
@@ -20,9 +22,9 @@ import torch
 
 import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer, object_columns
-from coil.config import RunConfig, TrainConfig
+from coil.config import RunConfig
 from coil.rewards import make_reward, oracle_table
-from coil.sac import SAC, colored_noise
+from coil.sac import SAC
 
 log = logging.getLogger(__name__)
 
@@ -33,37 +35,39 @@ BUFFER = "buffer.pt"  # written with TrainConfig.save_buffer, kept apart: large,
 METRICS = "metrics.csv"
 CONFIG = "config.json"
 EVAL_SEED = 10_000  # evaluation episode k resets with seed EVAL_SEED + k: the same layouts and goals every time
-METRIC_COLUMNS = ("step", "success_rate", "interaction_fraction", "holding_a_fraction", "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s")
+METRIC_COLUMNS = (
+    "step", "success_rate", "interaction_fraction", "holding_a_fraction", "return",
+    "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s",
+)  # fmt: skip
 
 
 def make_env(train, num_objects: int | None = None, object_scale: float | None = None) -> gym.Env:
     """The run's environment; coil envs get their number and size of objects."""
-    kwargs = {}
+    if train.env_id not in coil.envs.ENV_IDS:
+        return gym.make(train.env_id)
     n = train.num_objects if num_objects is None else num_objects
     scale = train.object_scale if object_scale is None else object_scale
-    if train.env_id == "coil/StackingBox-v0":
-        kwargs = {"num_objects": n, "object_size": scale}
-    elif train.env_id == "coil/MagneticBlocks-v0":
-        kwargs = {"num_objects": n, "object_scale": scale}
-    return gym.make(train.env_id, **kwargs)
+    return gym.make(train.env_id, num_objects=n, object_scale=scale)
 
 
 def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, deterministic: bool = True) -> dict[str, float]:
     """The deterministic policy (the mean action; ``deterministic=False``: actions sampled from the
     policy) on ``episodes`` episodes with random goals (the same ones every time): an episode
     succeeds if the goal interaction happens at any step. Also the fractions of steps in
-    interaction and holding A (the first half of every skill, a sign of progress)."""
-    successes, in_interaction, holding_a, steps = 0, 0, 0, 0
+    interaction and holding A (the first half of every skill, a sign of progress), and the mean
+    episode return of the env's own reward."""
+    successes, in_interaction, holding_a, steps, total_return = 0, 0, 0, 0, 0.0
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
         done, hit = False, False
         while not done:
             goal_a = int(obs["goal"][0]) if isinstance(obs, dict) else None
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, deterministic=deterministic))
+            obs, reward, terminated, truncated, info = env.step(agent.act(obs, deterministic=deterministic))
             success = bool(info.get("is_success", False))
             hit |= success
             in_interaction += success
             holding_a += goal_a is not None and info.get("held") == goal_a
+            total_return += float(reward)
             steps += 1
             done = terminated or truncated
         successes += hit
@@ -71,14 +75,16 @@ def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, det
         "success_rate": successes / episodes,
         "interaction_fraction": in_interaction / max(steps, 1),
         "holding_a_fraction": holding_a / max(steps, 1),
+        "return": total_return / episodes,
     }
 
 
 class Run:
-    """Everything that lives through a run and goes into its checkpoint."""
+    """Everything that lives through a run and goes into its checkpoint, and its directory."""
 
     def __init__(self, config: RunConfig):
         self.config = c = config
+        self.out = Path(c.train.out)
         torch.set_num_threads(c.train.threads)
         self.env = make_env(c.train)
         self.eval_env = make_env(c.train)
@@ -95,15 +101,6 @@ class Run:
         )
         self.scratch_env = make_env(c.train) if self.oracle else None  # replays interventions
         self.reward = make_reward(c.train.method, self.agent.dims, self.agent.action_dim, self.buffer, self.agent.policy, c.net, c.reward, c.train.seed)
-        if c.buffer.priority > 0 and c.sac.n_step > 1:
-            raise ValueError("BufferConfig.priority (prioritised replay) works with 1-step returns only (SACConfig.n_step=1)")
-        if c.train.start_near > 0 and not hasattr(self.env.unwrapped, "layout_from_obs"):
-            raise ValueError(f"TrainConfig.start_near needs an env with reset layouts (coil's envs); {c.train.env_id!r} has none")
-        if c.sac.model_reward and not self.reward.of_state_action:
-            raise ValueError(
-                f"SACConfig.model_reward needs a reward that is a function of (s, a); {c.train.method!r} is not "
-                "(use coil-sf, or coil-forward with RewardConfig.forward_target 'predicted')"
-            )
         self.reward.to(self.agent.device)
         self.rng = np.random.default_rng(c.train.seed)
         # a stored reward belongs to the episode's goal: only rewards computed from the batch relabel
@@ -111,9 +108,90 @@ class Run:
         self.relabel = 0.0 if stored else c.buffer.relabel
         self.step = 0
         self.update_credit = 0.0  # fractional updates owed (updates_per_step may be < 1)
+        self.started, self.start_step = time.perf_counter(), 0
+
+    # ----- one step of the loop ------------------------------------------------------------------
+
+    def collect(self, obs, action) -> tuple[dict, bool]:
+        """Step the env with ``action`` and store the transition (with every goal's exact reward
+        for the oracle); returns the next observation and whether the episode ended."""
+        state = self.env.unwrapped.get_state() if self.oracle else None
+        next_obs, r, terminated, truncated, _ = self.env.step(action)
+        extras = None
+        if self.oracle:
+            c = self.config
+            table = oracle_table(self.scratch_env, self.buffer, state, action, obs, next_obs, c.reward.counterfactuals, self.rng, c.buffer.move_held)
+            extras = {"oracle": table}
+        self.buffer.add(obs, action, r, next_obs, terminated, extras)
+        self.step += 1
+        return next_obs, terminated or truncated
+
+    def updates_due(self) -> int:
+        """Gradient steps owed after this env step: none during the warm-up (and, after a resume
+        without the saved buffer, until the buffer again holds as many transitions as the warm-up
+        collects), then ``updates_per_step`` on average."""
+        s = self.config.sac
+        if self.step <= s.warmup_steps or len(self.buffer) < max(s.batch_size, s.warmup_steps):
+            return 0
+        self.update_credit += s.updates_per_step
+        due = int(self.update_credit)
+        self.update_credit -= due
+        return due
+
+    def sample(self, for_model: bool = False):
+        """A batch for SAC, or for the reward's model (with its share of the largest changes)."""
+        changes = self.config.reward.change_batch if for_model else 0.0
+        return self.buffer.sample(self.config.sac.batch_size, self.rng, self.relabel, changes)
+
+    # ----- the run directory -----------------------------------------------------------------------
+
+    def log(self, evaluation: dict, info: dict) -> None:
+        """Append an evaluation to metrics.csv, then write the checkpoint (and the buffer)."""
+        elapsed = time.perf_counter() - self.started
+        row = {
+            "step": self.step,
+            **evaluation,
+            **{k: float(info[k]) if k in info else "" for k in ("reward", "alpha", "loss_q", "model_loss")},
+            "steps_per_second": (self.step - self.start_step) / elapsed,
+            "wall_s": elapsed,
+        }
+        with (self.out / METRICS).open("a", newline="") as f:
+            csv.writer(f).writerow([f"{row[k]:.6g}" if isinstance(row[k], float) else row[k] for k in METRIC_COLUMNS])
+        if self.config.train.save_buffer:  # first: a checkpoint never points past its buffer
+            _save(self.buffer_state(), self.out / BUFFER)
+        _save(self.state_dict(), self.out / CHECKPOINT)
+
+    def begin(self) -> None:
+        """A new run directory: config.json and the header of metrics.csv (and a fine-tuning start)."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        if self.config.train.init_from is not None:
+            init_from(self, Path(self.config.train.init_from))
+        (self.out / CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
+        with (self.out / METRICS).open("w", newline="") as f:
+            csv.writer(f).writerow(METRIC_COLUMNS)
+        self.started = time.perf_counter()
+
+    def resume(self) -> None:
+        """Continue from the directory's checkpoint (and buffer); evaluations logged after the
+        checkpoint are dropped, to be redone. The new step target goes into config.json."""
+        self.load_state_dict(load_checkpoint(self.out / CHECKPOINT))
+        log.info("resumed %s at step %d", self.out, self.step)
+        saved = _load_buffer(self.out / BUFFER) if self.config.train.save_buffer else None
+        if saved is not None and int(saved["step"]) == self.step:
+            self.load_buffer_state(saved)
+        elif self.config.train.save_buffer:
+            log.warning("%s has no replay buffer of step %d: it refills from the current policy", self.out, self.step)
+        with (self.out / METRICS).open() as f:
+            rows = [row for row in csv.DictReader(f) if float(row["step"]) <= self.step]
+        with (self.out / METRICS).open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, restval="", extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+        (self.out / CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
+        self.started, self.start_step = time.perf_counter(), self.step
 
     def state_dict(self) -> dict:
-        state = {
+        return {
             "format": "coil-checkpoint-1",
             "step": self.step,
             "update_credit": self.update_credit,
@@ -122,7 +200,6 @@ class Run:
             "reward_opt": self.reward.optimizer.state_dict() if self.reward.optimizer else None,
             "rng": self.rng.bit_generator.state,
         }
-        return state
 
     def load_state_dict(self, state: dict) -> None:
         self.step = int(state["step"])
@@ -138,11 +215,7 @@ class Run:
         n, b = len(self.buffer), self.buffer
         arrays = {name: torch.from_numpy(getattr(b, name)[:n].copy()) for name in ReplayBuffer.ARRAYS}
         extras = {name: torch.from_numpy(v[:n].copy()) for name, v in b.extras.items()}
-        state = {"format": "coil-buffer-1", "step": self.step, "pos": b.pos, "size": n, "arrays": arrays, "extras": extras}
-        if b.priorities is not None:
-            state["priorities"] = torch.from_numpy(b.priorities[:n].copy())
-            state["max_priority"] = b.max_priority
-        return state
+        return {"format": "coil-buffer-1", "step": self.step, "pos": b.pos, "size": n, "arrays": arrays, "extras": extras}
 
     def load_buffer_state(self, saved: dict) -> None:
         n, b = int(saved["size"]), self.buffer
@@ -150,9 +223,6 @@ class Run:
             getattr(b, name)[:n] = saved["arrays"][name].numpy()
         for name, v in saved["extras"].items():
             b.extras[name][:n] = v.numpy()
-        if b.priorities is not None:  # a buffer saved without priorities starts them all equal
-            b.priorities[:n] = saved["priorities"].numpy() if "priorities" in saved else 1.0
-            b.max_priority = float(saved.get("max_priority", 1.0))
         b.pos, b.size = int(saved["pos"]), n
 
 
@@ -236,147 +306,65 @@ def read_metrics(run_dir: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
 
 
-def reset_near(env, rng: np.random.Generator, distance: float, tries: int = 20) -> dict:
-    """Reset ``env`` (a coil env) with a new goal (A, B) and layout, then move A to a random point
-    at most ``distance`` from B (centre to centre) where the env's layout rules allow it (the
-    first of ``tries`` draws that does; else the plain layout). Returns the first observation."""
-    obs, _ = env.reset()
-    layout = env.unwrapped.layout_from_obs(obs)
-    a, b = (int(g) for g in obs["goal"])
-    for _ in range(tries):
-        angle, r = rng.uniform(0.0, 2.0 * np.pi), distance * np.sqrt(rng.uniform())  # uniform over the disc
-        objects = layout["objects"].copy()
-        objects[a, :2] = objects[b, :2] + r * np.array([np.cos(angle), np.sin(angle)])
-        try:
-            return env.reset(options={"goal": (a, b), "layout": {"objects": objects, "agent": layout["agent"]}})[0]
-        except ValueError:  # overlapping another object or out of the arena: draw again
-            continue
-    return obs
-
-
-def near_distance(config: TrainConfig, env, step: int) -> float:
-    """The largest distance of A from B for a near start at ``step``: ``start_near_distance``,
-    grown linearly over ``start_near_grow`` steps to the diagonal of the env's arena."""
-    if config.start_near_grow <= 0:
-        return config.start_near_distance
-    diagonal = 2.0 * np.sqrt(2.0) * env.unwrapped.arena_half
-    grown = min(1.0, step / config.start_near_grow)
-    return float(config.start_near_distance + grown * max(0.0, diagonal - config.start_near_distance))
+def open_run(config: RunConfig, resume: bool) -> Run:
+    """The run of ``config``: new, or with ``resume`` continued from the checkpoint in
+    ``config.train.out``, whose config.json must equal ``config`` but for the step target."""
+    if not resume:
+        run = Run(config)
+        run.begin()
+        return run
+    out = Path(config.train.out)
+    saved = read_config(out)
+    given = dataclasses.replace(config, train=dataclasses.replace(config.train, steps=saved.train.steps, out=saved.train.out))
+    if given != saved:
+        raise ValueError(f"{out} holds a run with another config; resuming may change only the number of steps")
+    if not (out / CHECKPOINT).exists():
+        raise ValueError(f"{out} has no {CHECKPOINT} to resume from")
+    run = Run(config)
+    run.resume()
+    return run
 
 
 def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
-    With ``resume=True`` the run in ``config.train.out`` continues from its checkpoint (its
-    config.json wins over ``config``)."""
-    out = Path(config.train.out)
-    if resume:  # the directory's own config.json, wherever the directory has been moved to
-        config = read_config(out)
-        config = dataclasses.replace(config, train=dataclasses.replace(config.train, out=str(out)))
-    out.mkdir(parents=True, exist_ok=True)
-    run = Run(config)
-    c = config
-    if resume and (out / CHECKPOINT).exists():
-        run.load_state_dict(load_checkpoint(out / CHECKPOINT))
-        log.info("resumed %s at step %d", out, run.step)
-        saved = _load_buffer(out / BUFFER) if c.train.save_buffer else None
-        if saved is not None and int(saved["step"]) == run.step:
-            run.load_buffer_state(saved)
-        elif c.train.save_buffer:
-            log.warning("%s has no replay buffer of step %d: it refills from the current policy", out, run.step)
-        with (out / METRICS).open() as f:
-            rows = list(csv.DictReader(f))
-        kept = [r for r in rows if float(r["step"]) <= run.step]  # rows after the checkpoint are redone
-        if kept != rows or (rows and tuple(rows[0]) != METRIC_COLUMNS):  # (an older coil wrote fewer columns)
-            with (out / METRICS).open("w", newline="") as f:
-                writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, restval="", extrasaction="ignore")
-                writer.writeheader()
-                writer.writerows(kept)
-    else:
-        if c.train.init_from is not None:
-            init_from(run, Path(c.train.init_from))
-        (out / CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-        with (out / METRICS).open("w", newline="") as f:
-            csv.writer(f).writerow(METRIC_COLUMNS)
-
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=c.train.steps, initial=run.step, unit="step", dynamic_ncols=True)
-    env, agent, buffer, reward = run.env, run.agent, run.buffer, run.reward
+    With ``resume=True`` the run in ``config.train.out`` continues from its checkpoint up to
+    ``config.train.steps`` (see :func:`open_run`)."""
+    run = open_run(config, resume)
+    c, env, agent, buffer, reward = config, run.env, run.agent, run.buffer, run.reward
+    bar = progress_bar(c.train.steps, run.step) if progress else None
     obs, _ = env.reset(seed=c.train.seed + run.step)
     env.action_space.seed(c.train.seed + run.step)
-    start, start_step, info_u, last_eval = time.perf_counter(), run.step, {}, None
-    horizon = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
-    noise, t = None, 0  # coloured exploration noise: one sequence per episode, t its step
-    greedy = False  # this episode acts with the policy's mean (SACConfig.mean_episodes)
+    info, evaluation = {}, None
     while run.step < c.train.steps:
-        if c.sac.noise_color > 0 and (noise is None or t >= len(noise)):
-            noise, t = colored_noise(c.sac.noise_color, agent.action_dim, horizon, run.rng), 0
-        if run.step < c.sac.warmup_steps:
-            action = env.action_space.sample()
-        else:
-            action = agent.act(obs, deterministic=greedy, noise=None if noise is None else noise[t])
-        t += 1
-        state = env.unwrapped.get_state() if run.oracle else None
-        next_obs, r, terminated, truncated, _ = env.step(action)
-        extras = None
-        if run.oracle:
-            extras = {"oracle": oracle_table(run.scratch_env, buffer, state, action, obs, next_obs, c.reward.counterfactuals, run.rng, c.buffer.move_held, run.reward.columns)}
-        buffer.add(obs, action, r, next_obs, terminated, extras)
-        if terminated or truncated:  # a new goal (and noise sequence) every episode
-            near = c.train.start_near > 0 and run.rng.random() < c.train.start_near
-            obs, noise = (reset_near(env, run.rng, near_distance(c.train, env, run.step)) if near else env.reset()[0]), None
-            greedy = c.sac.mean_episodes > 0 and run.rng.random() < c.sac.mean_episodes
-        else:
-            obs = next_obs
-        run.step += 1
+        # act, and store the transition
+        action = env.action_space.sample() if run.step < c.sac.warmup_steps else agent.act(obs)
+        next_obs, episode_over = run.collect(obs, action)
+        obs = env.reset()[0] if episode_over else next_obs  # a new goal (A, B) every episode
 
-        # learning starts after the warm-up, and (after a resume without the saved buffer) once the
-        # buffer again holds as many transitions as the warm-up collects
-        if run.step > c.sac.warmup_steps and len(buffer) >= max(c.sac.batch_size, c.sac.warmup_steps):
-            run.update_credit += c.sac.updates_per_step
-            while run.update_credit >= 1.0:
-                # the reward's model, then the policy on its reward. The model learns from the data as it is
-                # (the policy's uniform batch, or the first steps of its sequences), from its own uniform batch
-                # where the critics' batch is prioritised, or from its own change-rich batch
-                own = c.buffer.priority > 0 or c.reward.change_batch > 0
-                if own:
-                    info_m = reward.update(buffer.sample(c.sac.batch_size, run.rng, run.relabel, c.reward.change_batch, c.reward.change_quantile))
-                if c.buffer.priority > 0:
-                    batch, rows, weights = buffer.sample_prioritized(c.sac.batch_size, run.rng, run.relabel)
-                    info_u = {**agent.update(batch, reward, weights=weights), **info_m}
-                    buffer.update_priorities(rows, info_u["td_error"])
-                elif c.sac.n_step == 1:
-                    batch = buffer.sample(c.sac.batch_size, run.rng, run.relabel)
-                    info_m = info_m if own else reward.update(batch)
-                    info_u = {**agent.update(batch, reward), **info_m}
-                else:  # n steps of each sequence
-                    batch, valid = buffer.sample_sequences(c.sac.batch_size, c.sac.n_step, run.rng, run.relabel)
-                    info_m = info_m if own else reward.update(batch.rows(slice(0, c.sac.batch_size)))
-                    info_u = {**agent.update(batch, reward, valid), **info_m}
-                run.update_credit -= 1.0
+        # alternately: the reward's model on its own batch, then SAC on the reward of another
+        for _ in range(run.updates_due()):
+            info_m = reward.update(run.sample(for_model=True)) if reward.optimizer is not None else {}
+            info = {**agent.update(run.sample(), reward), **info_m}
 
+        # evaluate the deterministic policy, log, checkpoint
         if run.step % c.train.eval_every == 0 or run.step == c.train.steps:
-            last_eval = evaluate(agent, run.eval_env, c.train.eval_episodes)
-            elapsed = time.perf_counter() - start
-            row = {
-                "step": run.step,
-                **last_eval,
-                **{k: float(info_u[k]) if k in info_u else "" for k in ("reward", "alpha", "loss_q", "model_loss")},
-                "steps_per_second": (run.step - start_step) / elapsed,
-                "wall_s": elapsed,
-            }
-            with (out / METRICS).open("a", newline="") as f:
-                csv.writer(f).writerow([f"{row[k]:.6g}" if isinstance(row[k], float) else row[k] for k in METRIC_COLUMNS])
-            if c.train.save_buffer:  # first: a checkpoint never points past its buffer
-                _save(run.buffer_state(), out / BUFFER)
-            _save(run.state_dict(), out / CHECKPOINT)
+            evaluation = evaluate(agent, run.eval_env, c.train.eval_episodes)
+            run.log(evaluation, info)
             if bar is not None:
-                bar.set_postfix(success=f"{last_eval['success_rate']:.2f}", refresh=False)
+                bar.set_postfix(success=f"{evaluation['success_rate']:.2f}", refresh=False)
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
-    return {"out": str(out), "step": run.step, **(last_eval or {})}
+    return {"out": str(run.out), "step": run.step, **(evaluation or {})}
+
+
+def progress_bar(total: int, initial: int):
+    """A tqdm bar for a terminal; in a log file (not a TTY), one line a minute at most."""
+    import sys
+
+    from tqdm import tqdm
+
+    interactive = sys.stderr.isatty()
+    return tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True, mininterval=0.1 if interactive else 60.0)

@@ -18,7 +18,7 @@ if "coil/StackingBox-v0" not in registry:
         id="coil/StackingBox-v0",
         entry_point="coil.envs.stacking_box:StackingBoxEnv",
         max_episode_steps=100,
-        kwargs={"num_objects": 4, "object_size": 1.0},
+        kwargs={"num_objects": 4, "object_scale": 1.0},
     )
 
 if "coil/MagneticBlocks-v0" not in registry:

@@ -16,15 +16,15 @@ from coil.envs import physics, rendering, validation
 from coil.envs.base import ObjectEnv
 
 ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
-BOX_HALF = 0.35  # half side of a box at object_size 1.0
+BOX_HALF = 0.35  # half side of a box at object_scale 1.0
 AGENT_RADIUS = 0.1  # the cursor's size against the walls (it passes through boxes)
 MAX_SPEED = 2.0  # cursor speed at |action| = 1, world units per second
 FPS = 10
 DT = 1.0 / FPS
 FLOOR_DAMPING = 4.0  # linear damping of boxes sliding on the floor, 1/s
 BOX_DENSITY = 1.0
-MAX_OBJECT_SIZE = 1.5
-MIN_OBJECT_SIZE = 0.25
+MAX_OBJECT_SCALE = 1.5
+MIN_OBJECT_SCALE = 0.25
 # Footprints must overlap by more than this (in x and in y) to count as overlapping: boxes resting
 # against each other sit about 0.015 apart, and a sliding one may sink a few thousandths in.
 OVERLAP_TOLERANCE = 0.02
@@ -117,7 +117,7 @@ class StackingBoxEnv(ObjectEnv):
     | ``No-Event`` | none of the six above |
 
     ## Arguments
-    ``num_objects`` (2 to 8, default 4), ``object_size`` (scale of the box side, default 1.0, in
+    ``num_objects`` (2 to 8, default 4), ``object_scale`` (scale of the box side, default 1.0, in
     [0.25, 1.5]), ``render_mode`` (``"rgb_array"`` or ``"human"``).
 
     ## Replay
@@ -132,15 +132,15 @@ class StackingBoxEnv(ObjectEnv):
     layout_columns = LAYOUT_COLUMNS
     object_columns = OBJECT_COLUMNS
 
-    def __init__(self, num_objects: int = 4, object_size: float = 1.0, render_mode: str | None = None):
+    def __init__(self, num_objects: int = 4, object_scale: float = 1.0, render_mode: str | None = None):
         self._check_common(num_objects, render_mode)
-        if not MIN_OBJECT_SIZE <= float(object_size) <= MAX_OBJECT_SIZE:
+        if not MIN_OBJECT_SCALE <= float(object_scale) <= MAX_OBJECT_SCALE:
             raise ValueError(
-                f"object_size must be in [{MIN_OBJECT_SIZE}, {MAX_OBJECT_SIZE}], got {object_size!r}"
+                f"object_scale must be in [{MIN_OBJECT_SCALE}, {MAX_OBJECT_SCALE}], got {object_scale!r}"
             )
         n = self.num_objects
-        self.object_size = float(object_size)
-        self.half = BOX_HALF * self.object_size
+        self.object_scale = float(object_scale)
+        self.half = BOX_HALF * self.object_scale
 
         # Nothing moves faster than the cursor's diagonal speed: collisions are inelastic.
         vmax = 2.0 * MAX_SPEED
@@ -160,7 +160,7 @@ class StackingBoxEnv(ObjectEnv):
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
 
     def _init_kwargs(self):
-        return {"num_objects": self.num_objects, "object_size": self.object_size, "render_mode": self.render_mode}
+        return {"num_objects": self.num_objects, "object_scale": self.object_scale, "render_mode": self.render_mode}
 
     # ----- world -----------------------------------------------------------------------------
 
@@ -443,7 +443,7 @@ class StackingBoxEnv(ObjectEnv):
                     xy.append(p)
                     if len(xy) == self.num_objects:
                         return np.array(xy)
-        raise RuntimeError("could not place the boxes without overlap; lower object_size")
+        raise RuntimeError("could not place the boxes without overlap; lower object_scale")
 
     def _check_layout(self, objects: np.ndarray) -> None:
         lim = ARENA_HALF - self.half
@@ -472,7 +472,7 @@ class StackingBoxEnv(ObjectEnv):
         self._read_floor_boxes()  # exact Box2D values, not the float32 observation
         return {
             "num_objects": self.num_objects,
-            "object_size": self.object_size,
+            "object_scale": self.object_scale,
             "goal": self._goal.copy(),
             "xy": self._xy.copy(),
             "vel": self._vel.copy(),

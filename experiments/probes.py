@@ -1,13 +1,13 @@
 """Single-seed probes of Stacking Box settings, kept as records: each probe's config.json and
-metrics.csv under ``benchmarks/results/probes/<name>/`` (no checkpoints), drawn together.
+metrics.csv under ``experiments/results/probes/<name>/`` (no checkpoints), drawn together.
 
-``python benchmarks/probes.py --keep NAME RUN_DIR`` copies a finished (or stopped) ``coil train``
-run's record in; ``python benchmarks/probes.py`` redraws ``benchmarks/results/probes.png`` from
-the records listed in ``PROBES`` (name, label), and ``benchmarks/results/probes_oracle.png`` from
+``python experiments/probes.py --keep NAME RUN_DIR`` copies a finished (or stopped) ``coil train``
+run's record in; ``python experiments/probes.py`` redraws ``experiments/results/probes.png`` from
+the records listed in ``PROBES`` (name, label), and ``experiments/results/probes_oracle.png`` from
 ``ORACLE_PROBES``, the SAC settings tried on the oracle reward with boxes 1.5x, beside the x1.5
 campaign's oracle run with the defaults. Usage::
 
-    python benchmarks/probes.py [--keep NAME RUN_DIR]
+    python experiments/probes.py [--keep NAME RUN_DIR]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ PROBES = [  # (record, label in the figure); each a single seed
     ("hidden128-s1", "the defaults, layers 128 wide (--net-hidden 128), s1"),
 ]
 
-ORACLE_DEFAULTS = RESULTS / "stacking_box_x1.5_runs" / "3obj-oracle-s0"  # the campaign's run, to 150,000 steps
+ORACLE_DEFAULTS = Path(__file__).parents[1] / "benchmarks" / "results" / "stacking_box_x1.5_runs" / "3obj-oracle-s0"  # the campaign's run, to 150,000 steps
 ORACLE_PROBES = [  # (record, label): --method oracle --object-scale 1.5, seed 0, one option each
     ("oracle-target-entropy-6-x1.5-s0", "--sac-target-entropy -6"),
     ("oracle-hidden128-x1.5-s0", "--net-hidden 128"),

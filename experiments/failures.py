@@ -20,8 +20,8 @@ cursor (holding nothing) put at each point of a grid centred on A: one arrow per
 the policy barely moves, ``[`` marking the left edge of A's footprint, so the point the policy
 homes in on can be read against the footprint where a grab works. Usage::
 
-    python benchmarks/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic]
-    python benchmarks/failures.py RUN_DIR --field 10019
+    python experiments/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic]
+    python experiments/failures.py RUN_DIR --field 10019
 """
 
 from __future__ import annotations

@@ -1,0 +1,44 @@
+"""Do two runs log the same evaluations? Compares two run directories' metrics.csv value for value
+in every column both files have, wall-clock columns aside (the regression check of a refactor).
+
+    python experiments/same_metrics.py OLD_RUN_DIR NEW_RUN_DIR
+
+Exits 0 and prints "identical" when they agree, else lists every differing cell and exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+WALL_CLOCK = ("steps_per_second", "wall_s")
+
+
+def read(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def differences(old: list[dict[str, str]], new: list[dict[str, str]]) -> list[str]:
+    if len(old) != len(new):
+        return [f"{len(old)} rows against {len(new)}"]
+    columns = [k for k in old[0] if k in new[0] and k not in WALL_CLOCK] if old else []
+    return [f"row {i} {k}: {a[k]} != {b[k]}" for i, (a, b) in enumerate(zip(old, new)) for k in columns if a[k] != b[k]]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("old", type=Path)
+    parser.add_argument("new", type=Path)
+    args = parser.parse_args()
+    old, new = read(args.old), read(args.new)
+    diff = differences(old, new)
+    shared = [k for k in old[0] if k in new[0] and k not in WALL_CLOCK] if old and new else []
+    print("\n".join(diff) if diff else f"identical: {len(old)} rows, columns {', '.join(shared)}")
+    return 1 if diff else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
