@@ -10,7 +10,6 @@ import pytest
 import torch
 
 import coil  # noqa: F401
-import coil.sac
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
 from coil.sac import SAC, compute_loss_pi, compute_loss_q, polyak_update

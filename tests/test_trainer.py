@@ -6,7 +6,6 @@ import csv
 import dataclasses
 import json
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -68,11 +67,13 @@ def test_every_kind_of_reward_trains(tmp_path, method):
     assert train(tiny(tmp_path / method, method=method, steps=120))["step"] == 120
 
 
-def test_an_ordinary_gymnasium_env_trains_with_every_default_and_logs_its_return(tmp_path):
-    config = RunConfig(train=TrainConfig(env_id="Pendulum-v1", method="extrinsic", num_objects=None, steps=150, eval_every=150, eval_episodes=1, out=str(tmp_path / "p")))
-    config = dataclasses.replace(config, sac=SACConfig(warmup_steps=100, batch_size=32))
-    result = train(config)
-    assert result["step"] == 150 and result["success_rate"] == 0.0
+def test_an_ordinary_gymnasium_env_trains_with_every_default_and_logs_its_return(tmp_path, capsys):
+    from coil.cli import main
+
+    # every option but the length at its default: 1,100 steps, so 100 updates after the warm-up
+    assert main(["train", "Pendulum-v1", "--method", "extrinsic", "--steps", "1100", "--out", str(tmp_path / "p"), "--quiet"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["step"] == 1100 and result["success_rate"] == 0.0
     assert -2000 < result["return"] < 0  # Pendulum's reward is a cost, 200 steps an episode
     assert float(metrics(tmp_path / "p")[0]["return"]) == pytest.approx(result["return"], rel=1e-5)
 
@@ -209,7 +210,6 @@ def test_an_evaluation_logged_after_the_last_checkpoint_is_redone_not_duplicated
 
 @pytest.mark.parametrize("method, relabels", [("coil-forward", True), ("coil-sf", True), ("rnd", True), ("sparse-gt", False), ("oracle", True)])
 def test_goals_are_relabelled_only_where_the_reward_is_computed_from_the_batch_or_stored_for_every_goal(tmp_path, method, relabels):
-    from coil.buffer import BufferConfig
     from coil.trainer import Run
 
     config = dataclasses.replace(tiny(tmp_path / method, method=method), buffer=BufferConfig(relabel=0.5))

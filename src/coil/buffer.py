@@ -45,10 +45,6 @@ class Batch(NamedTuple):
     def next_obs(self) -> Obs:
         return Obs(self.next_objects, self.next_agent, self.goal)
 
-    def rows(self, index) -> "Batch":
-        """The transitions at ``index`` (a slice or an index tensor), extras included."""
-        return Batch(*(t[index] for t in self[:-1]), {k: v[index] for k, v in self.extras.items()})
-
 
 def factored(obs) -> dict[str, np.ndarray]:
     """coil's observation dict; a plain vector observation becomes one 'object', no agent, goal (0, 0)."""
@@ -66,27 +62,21 @@ def other_objects(a: np.ndarray, num_objects: int, rng: np.random.Generator) -> 
     return (a + rng.integers(1, num_objects, size=len(a))) % num_objects
 
 
-def relabel_goals(
-    goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator, held: np.ndarray | None = None, partner: np.ndarray | None = None
-) -> np.ndarray:
-    """Goals (B, 2) with each row, with probability ``fraction``, replaced by a uniformly random
-    ordered pair of distinct objects. A reward computed from the transition and its goal (every
-    learned one) then teaches each goal from every transition, as hindsight relabelling does
-    (Andrychowicz et al. 2017): an accidental stacking of two other boxes becomes an example.
-    With ``held`` (B,) (an object the agent acts on in each row, -1 for none: the one it holds, or
-    the next one it will hold, see :meth:`ReplayBuffer.hindsight`), a relabelled row with one gets
-    it as A, and a random other object as B: the object the agent acts on is the likely first half
-    of an interaction, so carrying X onto Y teaches the goal (X, Y). With ``partner`` (B,) too (the
-    object each row's held one next ends up beside, -1 for none, see :meth:`ReplayBuffer.hindsight`),
-    such a row gets it as B instead of a random one."""
+def relabel_goals(goal: np.ndarray, fraction: float, num_objects: int, rng: np.random.Generator, hindsight: np.ndarray | None = None) -> np.ndarray:
+    """Goals (B, 2) with each row, with probability ``fraction``, replaced by a new goal, as
+    hindsight relabelling does (Andrychowicz et al. 2017): a reward computed from the transition
+    then teaches other goals from it too. The new goal is the row's ``hindsight`` (B, 2) goal where
+    it has one (:meth:`ReplayBuffer.hindsight`: the object held now or next as A, where it is let
+    go as B), so carrying X onto Y teaches the goal (X, Y); -1 entries are drawn uniformly (a
+    random A, a random other B)."""
     goal = goal.copy()
     rows = rng.random(len(goal)) < fraction
     a = rng.integers(0, num_objects, size=len(goal))
-    if held is not None:
-        a = np.where(held >= 0, held, a)
+    if hindsight is not None:
+        a = np.where(hindsight[:, 0] >= 0, hindsight[:, 0], a)
     b = other_objects(a, num_objects, rng)
-    if held is not None and partner is not None:
-        b = np.where((held >= 0) & (partner >= 0) & (partner != a), partner, b)
+    if hindsight is not None:
+        b = np.where((hindsight[:, 0] >= 0) & (hindsight[:, 1] >= 0) & (hindsight[:, 1] != a), hindsight[:, 1], b)
     goal[rows] = np.stack([a, b], axis=1)[rows]
     return goal
 
@@ -98,8 +88,7 @@ def held_object(objects: np.ndarray, held_column: int) -> np.ndarray:
 
 
 def object_columns(env) -> tuple[str, ...]:
-    """The names of a coil env's object columns (empty for other envs). The intervention reads
-    "held" (and "z" with ``BufferConfig.settle``) from them."""
+    """The names of a coil env's object columns (empty for other envs): "held" and "z" matter."""
     return tuple(getattr(env.unwrapped, "object_columns", ()))
 
 
@@ -303,10 +292,8 @@ class ReplayBuffer:
     def _goals(self, idx: np.ndarray, rng: np.random.Generator, relabel: float) -> np.ndarray:
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
-            held = partner = None
-            if self.held_column is not None:
-                held, partner = self.hindsight()[idx].T  # (B,) each
-            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, held, partner)
+            hindsight = self.hindsight()[idx] if self.held_column is not None else None  # (B, 2)
+            goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, hindsight)
         return goal
 
     def _batch(self, idx: np.ndarray, goal: np.ndarray) -> Batch:
@@ -340,15 +327,10 @@ class ReplayBuffer:
 
         The ``'buffer'`` intervention draws in-distribution states from the buffer; ``'gaussian'``
         adds noise of ``noise_std`` to o_B. Where objects can be held (a "held" column), B elsewhere
-        is a free object (its held flag 0), and a held B keeps its own state: it moves with the
-        agent, so moving it would intervene on the agent, which COIL leaves alone. Otherwise "had
-        the held B been elsewhere" is "had the cursor been free to grab A", which rewards holding B
-        over A (measured: 1.9, seven times the reward of holding A, in a Stacking Box run). A B the
-        agent grabs at this step (held in ``o_b_next``, B's states after it) stays too: moved, it
-        would leave the grab to whatever lies under it, A included (measured: grabbing B off the
-        top of A paid 7.4 per step in the exact reward, three times the stacking step).
-        ``BufferConfig.move_held`` moves them all, as the paper's plain sampling does.
-        """
+        is a free object, and a B held now or grabbed at this step (held in ``o_b_next``) keeps its
+        state: it moves with the agent, so moving it would intervene on the agent, and "had the held
+        B been elsewhere" would pay holding B over A (docs/results.md, "The defaults and why").
+        ``BufferConfig.move_held`` moves them all, as the paper's plain sampling does."""
         if self.config.intervention == "buffer":
             o_cf = self.sample_object_states((o_b.shape[0], k), rng)  # (B, K, D)
         else:

@@ -22,8 +22,6 @@ from coil.config import SECTIONS, RunConfig, TrainConfig
 from coil.envs.pilots import PILOTS, pilot_for
 
 
-# ----- options from the dataclasses ------------------------------------------------------------
-
 
 def _parser_for(annotation: str):
     """An argparse type for a field annotated e.g. 'int', 'float | None', 'bool'."""
@@ -83,8 +81,6 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
         given["train"]["env_id"] = args.env_id
     return RunConfig(**{section: cls(**given[section]) for section, cls in SECTIONS.items()})
 
-
-# ----- the commands --------------------------------------------------------------------------
 
 
 def train_command(args: argparse.Namespace) -> dict:

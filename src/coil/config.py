@@ -2,9 +2,8 @@
 
 Each field carries its help text and allowed range in its metadata, so that the checks here and
 the command line are generated from one description. Defaults follow the paper's "Implementation
-Details" (set attention over objects, SAC) where it gives them, and measured facts where it does not:
-discount 0.95 for 100-step episodes, and 64-wide layers, because on a 2-core CPU the width sets the
-training speed (benchmarks/train_speed.py) and the objects' states have fewer than 10 numbers.
+Details" (set attention over objects, SAC) where it gives them, and measured facts where it does
+not (docs/results.md, "The defaults and why").
 """
 
 from __future__ import annotations

@@ -76,10 +76,8 @@ class SetEncoder(nn.Module):
 
     ``extra_dim`` inputs (e.g. the action, for critics and models) join the agent's token, so the
     attention can relate the action to the objects. With ``config.egocentric`` each object's input
-    also holds its x, y minus the agent's: on a dense reaching check (cursor to A, StackingBox-3,
-    4,000 updates) this took the final distance from 1.42 to 0.39, better than an MLP of width 256
-    on a goal-ordered flat input (0.41). Output: (B, 2 * hidden), A's then B's.
-    """
+    also holds its x, y minus the agent's (measured in docs/results.md). Output: (B, 2 * hidden),
+    A's then B's."""
 
     def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()

@@ -110,8 +110,6 @@ class Run:
         self.update_credit = 0.0  # fractional updates owed (updates_per_step may be < 1)
         self.started, self.start_step = time.perf_counter(), 0
 
-    # ----- one step of the loop ------------------------------------------------------------------
-
     def collect(self, obs, action) -> tuple[dict, bool]:
         """Step the env with ``action`` and store the transition (with every goal's exact reward
         for the oracle); returns the next observation and whether the episode ended."""
@@ -142,8 +140,6 @@ class Run:
         """A batch for SAC, or for the reward's model (with its share of the largest changes)."""
         changes = self.config.reward.change_batch if for_model else 0.0
         return self.buffer.sample(self.config.sac.batch_size, self.rng, self.relabel, changes)
-
-    # ----- the run directory -----------------------------------------------------------------------
 
     def log(self, evaluation: dict, info: dict) -> None:
         """Append an evaluation to metrics.csv, then write the checkpoint (and the buffer)."""
@@ -331,7 +327,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
     With ``resume=True`` the run in ``config.train.out`` continues from its checkpoint up to
     ``config.train.steps`` (see :func:`open_run`)."""
     run = open_run(config, resume)
-    c, env, agent, buffer, reward = config, run.env, run.agent, run.buffer, run.reward
+    c, env, agent, reward = config, run.env, run.agent, run.reward
     bar = progress_bar(c.train.steps, run.step) if progress else None
     obs, _ = env.reset(seed=c.train.seed + run.step)
     env.action_space.seed(c.train.seed + run.step)

@@ -54,8 +54,6 @@ class ObjectEnv(gym.Env):
         shows them: observations and layouts share one unit, the world unit."""
         raise NotImplementedError
 
-    # ----- the goal ------------------------------------------------------------------------
-
     def _set_goal(self, goal) -> None:
         self._goal = np.array(goal, dtype=np.int64)
         self._goal_a, self._goal_b = int(goal[0]), int(goal[1])
@@ -74,8 +72,6 @@ class ObjectEnv(gym.Env):
                 f"{ {k: mine[k] for k in theirs} }"
             )
 
-    # ----- pickling: through a snapshot, since Box2D objects cannot be pickled --------------
-
     def __getstate__(self):
         return {
             "kwargs": self._init_kwargs(),
@@ -91,8 +87,6 @@ class ObjectEnv(gym.Env):
             self._np_random = rng
         if saved["sim"] is not None:
             self.set_state(saved["sim"])
-
-    # ----- rendering --------------------------------------------------------------------------
 
     def render(self):
         if self.render_mode is None:

@@ -190,8 +190,6 @@ class MagneticBlocksEnv(ObjectEnv):
             "render_mode": self.render_mode,
         }
 
-    # ----- world -----------------------------------------------------------------------------
-
     def _build_world(self) -> None:
         """A fresh world each episode, so that an episode never depends on the previous one."""
         self._world = world = physics.make_world(ARENA_HALF)
@@ -268,8 +266,6 @@ class MagneticBlocksEnv(ObjectEnv):
             collideConnected=False,
         )
 
-    # ----- grabbing --------------------------------------------------------------------------
-
     def _grab(self) -> None:
         """Weld the block nearest to the agent's rim, if it is within reach."""
         ax, ay = self._agent_pose[:2]
@@ -291,8 +287,6 @@ class MagneticBlocksEnv(ObjectEnv):
         self._grab_joint = None
         self._held = -1
         self._events_changed()
-
-    # ----- magnetism -------------------------------------------------------------------------
 
     def _compound(self, i: int) -> set[int]:
         """The blocks rigidly joined to block i by magnet welds (i included)."""
@@ -342,8 +336,6 @@ class MagneticBlocksEnv(ObjectEnv):
         physics.after_teleport(self._world)
         self._read_bodies()
 
-    # ----- step ------------------------------------------------------------------------------
-
     def step(self, action):
         if self._world is None:
             raise RuntimeError("call reset() before step()")
@@ -364,8 +356,6 @@ class MagneticBlocksEnv(ObjectEnv):
         success = bool(self._connected[self._goal_a, self._goal_b])
         return obs, float(success), False, False, self._info(success)
 
-    # ----- observation, reward, info ---------------------------------------------------------
-
     def _observation(self) -> dict[str, np.ndarray]:
         held, cos, sin, degree = self._held, math.cos, math.sin, self._degree
         # rows are (x, y, angle, half, vx, vy, omega); the observation shows cos and sin of the angle
@@ -376,10 +366,6 @@ class MagneticBlocksEnv(ObjectEnv):
         x, y, a, vx, vy, w = self._agent_pose
         agent = np.array([x, y, math.cos(a), math.sin(a), vx, vy, w, float(self._held >= 0)], dtype=np.float32)
         return {"objects": objects, "agent": agent, "goal": self._goal.copy()}
-
-    def labels(self) -> dict[str, bool]:
-        """The paper's seven state labels for the current state and goal (see the class docstring)."""
-        return dict(self._labels)
 
     def _compute_labels(self) -> dict[str, bool]:
         a, b, c = self._goal_a, self._goal_b, self._connected
@@ -397,8 +383,6 @@ class MagneticBlocksEnv(ObjectEnv):
 
     def _info(self, success: bool) -> dict[str, Any]:
         return {"is_success": success, "connected": self._connected.copy(), "held": self._held, "labels": dict(self._labels)}
-
-    # ----- reset -----------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -479,8 +463,6 @@ class MagneticBlocksEnv(ObjectEnv):
         angles = np.arctan2(o[:, 3], o[:, 2])
         return {"objects": np.column_stack([o[:, 0], o[:, 1], angles]), "agent": np.array([ag[0], ag[1], math.atan2(ag[3], ag[2])])}
 
-    # ----- snapshots -------------------------------------------------------------------------
-
     def get_state(self) -> dict[str, Any]:
         """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
         if self._world is None:
@@ -536,8 +518,6 @@ class MagneticBlocksEnv(ObjectEnv):
         joints = [j for j in state["joints"] if index not in (j[0], j[1])]
         held = -1 if state["held"] == index else state["held"]
         return {**state, "bodies": bodies, "connected": connected, "joints": joints, "held": held}
-
-    # ----- rendering -------------------------------------------------------------------------
 
     def _draw(self, canvas: rendering.Canvas) -> None:
         a, b = self._goal_a, self._goal_b

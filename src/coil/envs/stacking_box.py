@@ -162,8 +162,6 @@ class StackingBoxEnv(ObjectEnv):
     def _init_kwargs(self):
         return {"num_objects": self.num_objects, "object_scale": self.object_scale, "render_mode": self.render_mode}
 
-    # ----- world -----------------------------------------------------------------------------
-
     def _build_world(self) -> None:
         """A fresh world each episode, so that an episode never depends on the previous one."""
         self._world = world = physics.make_world(ARENA_HALF)
@@ -224,8 +222,6 @@ class StackingBoxEnv(ObjectEnv):
         self._agent.linearVelocity = self._agent_vel
         physics.after_teleport(self._world)
 
-    # ----- geometry on footprints --------------------------------------------------------------
-
     def _overlap_area(self, i: int, j: int) -> float:
         """Area shared by the footprints of boxes i and j; 0 unless they overlap by more than
         ``OVERLAP_TOLERANCE`` in both x and y (touching is not overlapping)."""
@@ -260,8 +256,6 @@ class StackingBoxEnv(ObjectEnv):
         while i in above:
             i = above[i]
         return i
-
-    # ----- the rules -------------------------------------------------------------------------
 
     def _release(self, vx: float, vy: float) -> None:
         i, self._held = self._held, -1
@@ -370,8 +364,6 @@ class StackingBoxEnv(ObjectEnv):
             self._agent.transform = (self._agent_xy, 0.0)
             self._agent.linearVelocity = self._agent_vel
 
-    # ----- observation, reward, info ---------------------------------------------------------
-
     def _read_floor_boxes(self) -> None:
         """Copy the simulated boxes' positions and velocities out of Box2D."""
         position, velocity, x, y = physics.get_position, physics.get_velocity, physics.vec_x, physics.vec_y
@@ -401,8 +393,6 @@ class StackingBoxEnv(ObjectEnv):
     def _info(self, success: bool, placed: bool = False) -> dict[str, Any]:
         labels = self._labels(success, placed)
         return {"is_success": success, "support": self._support.copy(), "held": self._held, "labels": labels}
-
-    # ----- reset -----------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -463,8 +453,6 @@ class StackingBoxEnv(ObjectEnv):
         (levels are not part of a layout: every box goes on the floor)."""
         return {"objects": obs["objects"][:, :2].astype(np.float64), "agent": obs["agent"][:2].astype(np.float64)}
 
-    # ----- snapshots -------------------------------------------------------------------------
-
     def get_state(self) -> dict[str, Any]:
         """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
         if self._world is None:
@@ -516,8 +504,6 @@ class StackingBoxEnv(ObjectEnv):
         elif state["held"] >= 0:
             state["touching"] = tuple(k for k in state["touching"] if k != index)
         return state
-
-    # ----- rendering -------------------------------------------------------------------------
 
     def _draw(self, canvas: rendering.Canvas) -> None:
         z = self.levels()
