@@ -29,10 +29,9 @@ def test_demo_rejects_a_bad_number_of_objects(capsys):
     assert "num_objects" in capsys.readouterr().err
 
 
-def test_unknown_command_exits_with_usage():
-    with pytest.raises(SystemExit) as exc:
-        main(["fly"])
-    assert exc.value.code == 2
+def test_unknown_command_is_a_one_line_usage_error(capsys):
+    assert main(["fly"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
 
 
 def test_every_config_field_is_an_option_of_coil_train():
@@ -134,3 +133,89 @@ def test_analyze_prints_the_label_table_of_a_magnetic_blocks_run_and_refuses_sta
     capsys.readouterr()
     assert main(["analyze", str(plain)]) == 2
     assert "has no state labels" in capsys.readouterr().err
+
+
+TINY = ["--eval-every", "60", "--eval-episodes", "1", "--sac-warmup-steps", "50", "--sac-batch-size", "16", "--net-hidden", "16", "--net-heads", "2", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("cli") / "run"
+    assert main(["train", "--steps", "60", "--out", str(run), *TINY]) == 0
+    return run
+
+
+def one_line_error(capsys, code: int) -> str:
+    """The command failed with ``code`` and said why in one line on stderr, nothing on stdout."""
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and err.count("\n") == 1 and "error:" in err, (code, out, err)
+    return err
+
+
+def copy_run(source, tmp_path):
+    import shutil
+
+    return shutil.copytree(source, tmp_path / "copy")
+
+
+def test_unknown_env_and_a_file_as_out_are_one_line_errors_that_write_nothing(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert "NoSuchEnv" in one_line_error(capsys, main(["train", "NoSuchEnv", "--out", str(out), *TINY]))
+    assert not out.exists()
+    file = tmp_path / "a-file"
+    file.write_text("mine")
+    assert "is a file" in one_line_error(capsys, main(["train", "--steps", "60", "--out", str(file), *TINY]))
+    assert file.read_text() == "mine"
+
+
+def test_eval_with_no_episodes_is_a_one_line_error(finished_run, capsys):
+    capsys.readouterr()
+    assert "at least 1" in one_line_error(capsys, main(["eval", str(finished_run), "--episodes", "0"]))
+
+
+def test_resume_without_checkpoint_or_metrics_refuses_and_keeps_the_run(finished_run, tmp_path, capsys):
+    capsys.readouterr()
+    run = copy_run(finished_run, tmp_path)
+    (run / "checkpoint.pt").rename(run / "elsewhere.pt")
+    before = (run / "metrics.csv").read_text()
+    assert "no checkpoint.pt" in one_line_error(capsys, main(["train", "--resume", str(run), "--steps", "120", "--quiet"]))
+    assert (run / "metrics.csv").read_text() == before
+    (run / "elsewhere.pt").rename(run / "checkpoint.pt")
+    (run / "metrics.csv").write_text("step,success_rate\n60,zero\n")
+    assert "garbled" in one_line_error(capsys, main(["train", "--resume", str(run), "--steps", "120", "--quiet"]))
+    (run / "metrics.csv").unlink()
+    assert "metrics.csv does not exist" in one_line_error(capsys, main(["train", "--resume", str(run), "--steps", "120", "--quiet"]))
+    assert not (run / "metrics.csv").exists()
+
+
+@pytest.mark.parametrize("damage", ["missing key", "wrong shape", "nan"])
+def test_a_damaged_checkpoint_is_a_one_line_error_naming_it(finished_run, tmp_path, capsys, damage):
+    import torch
+
+    capsys.readouterr()
+    run = copy_run(finished_run, tmp_path)
+    state = torch.load(run / "checkpoint.pt", weights_only=True)
+    actor = state["agent"]["actor"]
+    key = next(iter(actor))
+    if damage == "missing key":
+        del actor[key]
+    elif damage == "wrong shape":
+        actor[key] = torch.zeros(3, 3)
+    else:
+        actor[key] = torch.full_like(actor[key], float("nan"))
+    torch.save(state, run / "checkpoint.pt")
+    err = one_line_error(capsys, main(["eval", str(run), "--episodes", "1"]))
+    assert "checkpoint.pt" in err and ("NaN" in err if damage == "nan" else "does not fit" in err)
+    before = (run / "metrics.csv").read_text()
+    assert "checkpoint.pt" in one_line_error(capsys, main(["train", "--resume", str(run), "--steps", "120", "--quiet"]))
+    assert (run / "metrics.csv").read_text() == before
+
+
+def test_progress_in_a_log_file_is_a_few_lines_not_one_every_few_steps(tmp_path, capfd):
+    from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
+    from coil.trainer import train
+
+    config = RunConfig(train=TrainConfig(steps=300, eval_every=300, eval_episodes=1, out=str(tmp_path / "run")), sac=SACConfig(warmup_steps=250, batch_size=16), net=NetConfig(hidden=16, heads=2))
+    train(config, progress=True)  # stderr is not a terminal under pytest
+    err = capfd.readouterr().err
+    assert 1 <= err.count("\r") + err.count("\n") <= 4, err

@@ -143,15 +143,22 @@ def test_state_from_another_configuration_is_rejected(env_id):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 @pytest.mark.parametrize(
     "bad",
-    [np.zeros(2), np.zeros((1, 3)), np.zeros(5), [np.nan, 0, 0, 0], [np.inf, 0, 0, 0], "left"],
+    [np.zeros(2), np.zeros((1, 3)), np.zeros(5), [np.nan, 0, 0, 0], [np.inf, 0, 0, 0], "left", [1j, 0, 0, 0], [True, False, True, True]],
 )
 def test_malformed_actions_raise_value_error(env_id, bad):
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
     if isinstance(bad, list):
-        bad = np.array(bad[: env.action_space.shape[0]])
+        bad = np.array(bad[: env.action_space.shape[0]])  # complex and bool arrays too: not real actions
     with pytest.raises(ValueError, match="action"):
         env.step(bad)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("scale", ["1.0", True, None, float("nan")])
+def test_object_scale_must_be_a_real_number(env_id, scale):
+    with pytest.raises(ValueError, match="object_scale"):
+        gym.make(env_id, object_scale=scale)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)

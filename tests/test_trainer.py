@@ -221,3 +221,15 @@ def test_the_oracle_needs_an_env_it_can_intervene_on(tmp_path):
     config = dataclasses.replace(tiny(tmp_path / "p", method="oracle"), train=TrainConfig(env_id="Pendulum-v1", method="oracle", out=str(tmp_path / "p")))
     with pytest.raises(ValueError, match="intervene"):
         train(config)
+
+
+@pytest.mark.parametrize("method", ["coil-forward", "coil-sf", "oracle"])
+def test_two_seeded_runs_are_identical_but_for_the_clock(tmp_path, method):
+    from coil.trainer import _tensors
+
+    for name in ("a", "b"):
+        train(tiny(tmp_path / name, method=method, steps=240))
+    columns = [k for k in METRIC_COLUMNS if k not in ("steps_per_second", "wall_s")]
+    assert [[r[k] for k in columns] for r in metrics(tmp_path / "a")] == [[r[k] for k in columns] for r in metrics(tmp_path / "b")]
+    a, b = (list(_tensors(load_checkpoint(tmp_path / name / CHECKPOINT))) for name in ("a", "b"))
+    assert len(a) == len(b) > 50 and all(torch.equal(x, y) for x, y in zip(a, b))

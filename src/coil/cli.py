@@ -234,10 +234,28 @@ def save_strip(frames: list[np.ndarray], path: Path, per_row: int = 6) -> None:
     pygame.image.save(pygame.surfarray.make_surface(np.transpose(strip, (1, 0, 2))), str(path))
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: a whole number of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors, like the commands' own: ``coil train: error: ...``."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="coil", description=coil.__doc__.splitlines()[0])
+    parser = Parser(prog="coil", description=coil.__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"coil {coil.__version__}")
-    sub = parser.add_subparsers(dest="command")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser)
 
     p = sub.add_parser("train", help="train a goal-conditioned skill (the default command)")
     p.add_argument("env_id", nargs="?", default=None, help=f"environment id (default: {TrainConfig.env_id})")
@@ -248,9 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("eval", help="evaluate a run's checkpoint, print JSON")
     p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train")
-    p.add_argument("--num-objects", type=int, default=None, help="evaluate on this many objects instead")
+    p.add_argument("--num-objects", type=positive_int, default=None, help="evaluate on this many objects instead")
     p.add_argument("--object-scale", type=float, default=None, help="evaluate on objects of this size instead")
-    p.add_argument("--episodes", type=int, default=50, help="evaluation episodes")
+    p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes")
     p.add_argument("--stochastic", action="store_true", help="sample actions from the policy instead of taking its mean (training's evaluations take the mean)")
     p.set_defaults(handler=eval_command)
 
@@ -261,14 +279,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("analyze", help="mean learned reward per state label of a run (the paper's Table 1)")
     p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train (Stacking Box or Magnetic Blocks)")
-    p.add_argument("--episodes", type=int, default=20, help="episodes the run's policy plays")
+    p.add_argument("--episodes", type=positive_int, default=20, help="episodes the run's policy plays")
     p.add_argument("--oracle", type=int, default=0, metavar="K", help="also the exact counterfactual reward per label, over K states of B (0: not)")
     p.set_defaults(handler=analyze_command)
 
     p = sub.add_parser("demo", help="run an environment's scripted pilot and report its success rate")
     p.add_argument("--env", default="coil/StackingBox-v0", choices=sorted(PILOTS), help="environment id")
     p.add_argument("--num-objects", type=int, default=4, help="number of objects (2 to 8)")
-    p.add_argument("--episodes", type=int, default=20, help="episodes to run")
+    p.add_argument("--episodes", type=positive_int, default=20, help="episodes to run")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.add_argument("--frames", default=None, help="save a film strip of the first episode to this PNG")
     p.add_argument("--frame-every", type=int, default=6, help="steps between film-strip frames")
@@ -279,11 +297,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
-    args = parser.parse_args(argv or ["train"])  # plain `coil` is `coil train`
+    try:
+        args = parser.parse_args(argv or ["train"])  # plain `coil` is `coil train`
+    except SystemExit as done:  # --help, --version, or a one-line usage error
+        return int(done.code or 0)
     try:
         result = args.handler(args)
     except ValueError as err:
-        print(f"coil {args.command}: error: {err}", file=sys.stderr)
+        print(f"coil {args.command}: error: {' '.join(str(err).split())}", file=sys.stderr)  # one line
         return 2
     print(result if isinstance(result, str) else json.dumps(result, indent=2))
     return 0

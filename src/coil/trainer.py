@@ -43,11 +43,14 @@ METRIC_COLUMNS = (
 
 def make_env(train, num_objects: int | None = None, object_scale: float | None = None) -> gym.Env:
     """The run's environment; coil envs get their number and size of objects."""
-    if train.env_id not in coil.envs.ENV_IDS:
-        return gym.make(train.env_id)
-    n = train.num_objects if num_objects is None else num_objects
-    scale = train.object_scale if object_scale is None else object_scale
-    return gym.make(train.env_id, num_objects=n, object_scale=scale)
+    kwargs = {}
+    if train.env_id in coil.envs.ENV_IDS:
+        kwargs["num_objects"] = train.num_objects if num_objects is None else num_objects
+        kwargs["object_scale"] = train.object_scale if object_scale is None else object_scale
+    try:
+        return gym.make(train.env_id, **kwargs)
+    except gym.error.Error as err:  # an unknown id, a missing dependency
+        raise ValueError(f"cannot make the environment {train.env_id!r}: {err}") from None
 
 
 def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, deterministic: bool = True) -> dict[str, float]:
@@ -56,6 +59,8 @@ def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, det
     succeeds if the goal interaction happens at any step. Also the fractions of steps in
     interaction and holding A (the first half of every skill, a sign of progress), and the mean
     episode return of the env's own reward."""
+    if episodes < 1:
+        raise ValueError(f"evaluation needs at least one episode, got {episodes}")
     successes, in_interaction, holding_a, steps, total_return = 0, 0, 0, 0, 0.0
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
@@ -159,9 +164,11 @@ class Run:
 
     def begin(self) -> None:
         """A new run directory: config.json and the header of metrics.csv (and a fine-tuning start)."""
-        self.out.mkdir(parents=True, exist_ok=True)
+        if self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"{self.out} is a file, not a directory for the run")
         if self.config.train.init_from is not None:
             init_from(self, Path(self.config.train.init_from))
+        self.out.mkdir(parents=True, exist_ok=True)
         (self.out / CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
         with (self.out / METRICS).open("w", newline="") as f:
             csv.writer(f).writerow(METRIC_COLUMNS)
@@ -170,15 +177,15 @@ class Run:
     def resume(self) -> None:
         """Continue from the directory's checkpoint (and buffer); evaluations logged after the
         checkpoint are dropped, to be redone. The new step target goes into config.json."""
-        self.load_state_dict(load_checkpoint(self.out / CHECKPOINT))
+        rows = read_metrics_rows(self.out)  # before anything is loaded or written
+        self.load_state_dict(load_checkpoint(self.out / CHECKPOINT), self.out / CHECKPOINT)
         log.info("resumed %s at step %d", self.out, self.step)
         saved = _load_buffer(self.out / BUFFER) if self.config.train.save_buffer else None
         if saved is not None and int(saved["step"]) == self.step:
             self.load_buffer_state(saved)
         elif self.config.train.save_buffer:
             log.warning("%s has no replay buffer of step %d: it refills from the current policy", self.out, self.step)
-        with (self.out / METRICS).open() as f:
-            rows = [row for row in csv.DictReader(f) if float(row["step"]) <= self.step]
+        rows = [row for row in rows if float(row["step"]) <= self.step]
         with (self.out / METRICS).open("w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, restval="", extrasaction="ignore")
             writer.writeheader()
@@ -197,14 +204,16 @@ class Run:
             "rng": self.rng.bit_generator.state,
         }
 
-    def load_state_dict(self, state: dict) -> None:
-        self.step = int(state["step"])
-        self.update_credit = float(state["update_credit"])
-        self.agent.load_state_dict(state["agent"])
-        self.reward.load_state_dict(state["reward"])
-        if state["reward_opt"] is not None:
-            self.reward.optimizer.load_state_dict(state["reward_opt"])
-        self.rng.bit_generator.state = state["rng"]
+    def load_state_dict(self, state: dict, source: Path | str = "the checkpoint") -> None:
+        try:
+            self.agent.load_state_dict(state["agent"])
+            self.reward.load_state_dict(state["reward"])
+            if state["reward_opt"] is not None:
+                self.reward.optimizer.load_state_dict(state["reward_opt"])
+            self.rng.bit_generator.state = state["rng"]
+            self.step, self.update_credit = int(state["step"]), float(state["update_credit"])
+        except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as err:
+            raise ValueError(f"{source} does not fit this run's networks (keys missing or tensors of another shape): {err}") from None
 
     def buffer_state(self) -> dict:
         """The replay buffer's stored rows (and extras), for ``DIR/buffer.pt``."""
@@ -237,7 +246,21 @@ def load_checkpoint(path: Path) -> dict:
         raise ValueError(f"{path} is not a readable coil checkpoint ({type(err).__name__}: {err})") from err
     if not isinstance(state, dict) or state.get("format") != "coil-checkpoint-1":
         raise ValueError(f"{path} is a torch file but not a coil checkpoint")
+    if not all(torch.isfinite(t).all() for t in _tensors(state) if t.is_floating_point()):
+        raise ValueError(f"{path} holds weights that are NaN or infinite: the run diverged or the file is corrupt")
     return state
+
+
+def _tensors(tree):
+    """Every tensor in a nested checkpoint."""
+    if isinstance(tree, torch.Tensor):
+        yield tree
+    elif isinstance(tree, dict):
+        for value in tree.values():
+            yield from _tensors(value)
+    elif isinstance(tree, (list, tuple)):
+        for value in tree:
+            yield from _tensors(value)
 
 
 def _load_buffer(path: Path) -> dict | None:
@@ -267,7 +290,10 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     env = make_env(config.train)
     agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=config.train.seed)
     state = load_checkpoint(run_dir / CHECKPOINT)
-    agent.load_state_dict(state["agent"])
+    try:
+        agent.load_state_dict(state["agent"])
+    except (RuntimeError, KeyError, TypeError) as err:
+        raise ValueError(f"{run_dir / CHECKPOINT} does not fit the networks of {run_dir / CONFIG}: {err}") from None
     env.close()
     return agent, config, int(state["step"])
 
@@ -277,7 +303,7 @@ def load_run(run_dir: Path) -> Run:
     for analyses; its replay buffer is not loaded (see :meth:`Run.load_buffer_state`)."""
     run_dir = Path(run_dir)
     run = Run(read_config(run_dir))
-    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+    run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT), run_dir / CHECKPOINT)
     return run
 
 
@@ -296,10 +322,29 @@ def init_from(run: Run, source: Path) -> None:
     log.info("initialised from %s (trained for %d steps)", source, state["step"])
 
 
+def read_metrics_rows(run_dir: Path) -> list[dict[str, str]]:
+    """The rows of a run's metrics.csv as written; a missing or garbled file raises ``ValueError``."""
+    path = Path(run_dir) / METRICS
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist: the run directory is incomplete")
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+    header = reader.fieldnames or []
+    if "step" not in header or not set(header) <= set(METRIC_COLUMNS):  # runs from before a column was added lack it
+        raise ValueError(f"{path} is not a coil metrics file: its header is {header}, the columns are {list(METRIC_COLUMNS)}")
+    for i, row in enumerate(rows, start=2):
+        try:
+            [float(v) for v in row.values() if v != ""]
+            float(row["step"])
+        except (TypeError, ValueError):
+            raise ValueError(f"{path} line {i} is garbled: {row}") from None
+    return rows
+
+
 def read_metrics(run_dir: Path) -> list[dict[str, float]]:
     """The evaluations in a run's metrics.csv, one dict per row (empty cells left out)."""
-    with (Path(run_dir) / METRICS).open() as f:
-        return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
+    return [{k: float(v) for k, v in row.items() if v != ""} for row in read_metrics_rows(run_dir)]
 
 
 def open_run(config: RunConfig, resume: bool) -> Run:
@@ -316,6 +361,7 @@ def open_run(config: RunConfig, resume: bool) -> Run:
         raise ValueError(f"{out} holds a run with another config; resuming may change only the number of steps")
     if not (out / CHECKPOINT).exists():
         raise ValueError(f"{out} has no {CHECKPOINT} to resume from")
+    read_metrics_rows(out)
     run = Run(config)
     run.resume()
     return run

@@ -48,6 +48,8 @@ AGENT_COLUMNS = ("x", "y", "cos", "sin", "vx", "vy", "omega", "holding")
 ACTION_COLUMNS = ("force_x", "force_y", "torque", "grab")
 LAYOUT_COLUMNS = ("x", "y", "angle")
 LABELS = ("No-Event", "Grab-A", "Grab-B", "Connect-AB", "Connect-AB-Only", "Connect-AX", "Connect-BX")
+STATE_KEYS = ("num_objects", "object_scale", "angle_tolerance", "gap_tolerance", "min_edge_overlap", "goal", "bodies", "joints", "connected", "held")
+WALL_SLACK = 0.05  # how far a snapshot's footprint may reach into a wall (Box2D's skin lets it 0.01-0.02)
 
 # Box2D moves a body at most this far / turns it at most this much per Box2D step.
 MAX_SPEED = float(b2.maxTranslation) * FPS * SUBSTEPS
@@ -146,21 +148,13 @@ class MagneticBlocksEnv(ObjectEnv):
         render_mode: str | None = None,
     ):
         self._check_common(num_objects, render_mode)
-        if not MIN_OBJECT_SCALE <= float(object_scale) <= MAX_OBJECT_SCALE:
-            raise ValueError(f"object_scale must be in [{MIN_OBJECT_SCALE}, {MAX_OBJECT_SCALE}], got {object_scale!r}")
-        self.object_scale = float(object_scale)
+        self.object_scale = validation.check_real("object_scale", object_scale, MIN_OBJECT_SCALE, MAX_OBJECT_SCALE)
         self.half = BLOCK_HALF * self.object_scale
         if gap_tolerance is None:
             gap_tolerance = GAP_SKIN + GAP_PER_HALF * self.half
-        if not 0.0 <= float(angle_tolerance) <= math.pi / 4:
-            raise ValueError(f"angle_tolerance must be in [0, pi/4] radians, got {angle_tolerance!r}")
-        if not 0.0 <= float(gap_tolerance) <= self.half:
-            raise ValueError(f"gap_tolerance must be in [0, half side = {self.half}] world units, got {gap_tolerance!r}")
-        if not 0.0 <= float(min_edge_overlap) <= 1.0:
-            raise ValueError(f"min_edge_overlap must be in [0, 1], got {min_edge_overlap!r}")
-        self.angle_tolerance = float(angle_tolerance)
-        self.gap_tolerance = float(gap_tolerance)
-        self.min_edge_overlap = float(min_edge_overlap)
+        self.angle_tolerance = validation.check_real("angle_tolerance", angle_tolerance, 0.0, math.pi / 4)
+        self.gap_tolerance = validation.check_real("gap_tolerance", gap_tolerance, 0.0, self.half)
+        self.min_edge_overlap = validation.check_real("min_edge_overlap", min_edge_overlap, 0.0, 1.0)
 
         n = self.num_objects
         lim = np.float32(ARENA_HALF)
@@ -483,8 +477,10 @@ class MagneticBlocksEnv(ObjectEnv):
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments)."""
-        self._check_same_configuration(state)
+        """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments).
+        A snapshot that no play could reach raises ``ValueError`` naming the field, and the env
+        is left as it was."""
+        self._check_state(state)
         self._build_world()
         self._set_goal(state["goal"])
         bodies = self._blocks + [self._agent]
@@ -504,6 +500,54 @@ class MagneticBlocksEnv(ObjectEnv):
         physics.after_teleport(self._world)
         self._read_bodies()
         self._events_changed()
+
+    def _check_state(self, state: dict[str, Any]) -> None:
+        """Every field of a snapshot checked: shapes, ranges, finiteness, and consistency (the
+        connections symmetric and held together by welds, the held block the one the grab joint holds)."""
+        validation.check_state_keys(state, STATE_KEYS)
+        self._check_same_configuration(state)
+        n = self.num_objects
+        validation.state_goal(state, n)
+        held = validation.state_index(state, "held", n)
+        bound = np.array([ARENA_HALF, ARENA_HALF, 1e6, MAX_SPEED, MAX_SPEED, MAX_ANGULAR_SPEED]) + 1e-6
+        bodies = validation.state_array(state, "bodies", (n + 1, 6), np.tile(bound, (n + 1, 1)))
+        reach = np.array([_square_reach(a, self.half) for a in bodies[:n, 2]])
+        if np.any(np.abs(bodies[:n, :2]) + reach[:, None] > ARENA_HALF + WALL_SLACK):
+            raise ValueError(f"state['bodies'] must keep every block inside the arena [-{ARENA_HALF}, {ARENA_HALF}]^2")
+        if np.any(np.abs(bodies[n, :2]) > ARENA_HALF - AGENT_RADIUS + WALL_SLACK):
+            raise ValueError(f"state['bodies'] must keep the agent (its last row) inside the arena")
+        connected = validation.state_array(state, "connected", (n, n), 1.0, integer=True)
+        if np.any(connected < 0) or np.any(connected != connected.T) or np.any(np.diag(connected)):
+            raise ValueError(f"state['connected'] must be a symmetric 0/1 matrix with a zero diagonal, got {connected.tolist()}")
+        joints = state["joints"]
+        if not isinstance(joints, (list, tuple)):
+            raise ValueError(f"state['joints'] must be a list of (body a, body b, anchor a, anchor b, angle), got {joints!r}")
+        compound, grabbed = list(range(n)), []  # union-find over the welds
+
+        def root(k: int) -> int:
+            while compound[k] != k:
+                k = compound[k]
+            return k
+
+        for joint in joints:
+            try:
+                a, b, anchor_a, anchor_b, angle = joint
+                anchors = np.array([*anchor_a, *anchor_b, angle], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"state['joints'] entries must be (body a, body b, anchor a (2,), anchor b (2,), angle), got {joint!r}") from None
+            if anchors.shape != (5,) or not np.all(np.isfinite(anchors)) or np.any(np.abs(anchors[:4]) > 2 * ARENA_HALF):
+                raise ValueError(f"state['joints'] anchors and angle must be finite and within the arena, got {joint!r}")
+            if a == n and isinstance(b, (int, np.integer)) and 0 <= b < n:
+                grabbed.append(int(b))
+            elif isinstance(a, (int, np.integer)) and isinstance(b, (int, np.integer)) and 0 <= a < n and 0 <= b < n and a != b and connected[a, b]:
+                compound[root(int(a))] = root(int(b))
+            else:
+                raise ValueError(f"state['joints'] must weld connected blocks, or hold one block by the agent (body {n}), got {joint!r}")
+        if grabbed != ([held] if held >= 0 else []):
+            raise ValueError(f"state['held'] is {held} but the agent's grab joints hold {grabbed}")
+        for a, b in zip(*np.nonzero(connected)):
+            if root(int(a)) != root(int(b)):
+                raise ValueError(f"state['connected'] joins blocks {a} and {b}, but no welds hold them together")
 
     def intervene(self, state: dict[str, Any], index: int, row) -> dict[str, Any]:
         """The snapshot ``state`` with block ``index`` moved to where observation row ``row``

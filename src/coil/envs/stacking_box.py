@@ -34,6 +34,8 @@ AGENT_COLUMNS = ("x", "y", "holding")
 ACTION_COLUMNS = ("vx", "vy", "grab")
 LAYOUT_COLUMNS = ("x", "y")
 LABELS = ("No-Event", "Grab-A", "Grab-B", "Place-AB", "Stack-AB", "Stack-AX", "Stack-XB")
+STATE_KEYS = ("num_objects", "object_scale", "goal", "xy", "vel", "support", "held", "held_offset", "touching", "agent_xy", "agent_vel")
+WALL_SLACK = 0.05  # how far a snapshot's footprint may reach into a wall (Box2D's skin lets it 0.01-0.02)
 
 
 class StackingBoxEnv(ObjectEnv):
@@ -134,12 +136,8 @@ class StackingBoxEnv(ObjectEnv):
 
     def __init__(self, num_objects: int = 4, object_scale: float = 1.0, render_mode: str | None = None):
         self._check_common(num_objects, render_mode)
-        if not MIN_OBJECT_SCALE <= float(object_scale) <= MAX_OBJECT_SCALE:
-            raise ValueError(
-                f"object_scale must be in [{MIN_OBJECT_SCALE}, {MAX_OBJECT_SCALE}], got {object_scale!r}"
-            )
         n = self.num_objects
-        self.object_scale = float(object_scale)
+        self.object_scale = validation.check_real("object_scale", object_scale, MIN_OBJECT_SCALE, MAX_OBJECT_SCALE)
         self.half = BOX_HALF * self.object_scale
 
         # Nothing moves faster than the cursor's diagonal speed: collisions are inelastic.
@@ -473,20 +471,54 @@ class StackingBoxEnv(ObjectEnv):
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments)."""
-        self._check_same_configuration(state)
+        """Restore a snapshot from :meth:`get_state` (of this env or one with the same arguments).
+        A snapshot that no play could reach raises ``ValueError`` naming the field, and the env
+        is left as it was."""
+        state = self._check_state(state)
         if self._world is None:
             self._build_world()
         self._set_goal(state["goal"])
         self._xy[:] = state["xy"]
         self._vel[:] = state["vel"]
         self._support[:] = state["support"]
-        self._held = int(state["held"])
+        self._held = state["held"]
         self._held_offset = tuple(state["held_offset"])
         self._touching = frozenset(state["touching"])
         self._agent_xy = tuple(state["agent_xy"])
         self._agent_vel = tuple(state["agent_vel"])
         self._sync_bodies()
+
+    def _check_state(self, state: dict[str, Any]) -> dict[str, Any]:
+        """Every field of a snapshot checked (shape, range, finiteness, consistency), as plain values."""
+        validation.check_state_keys(state, STATE_KEYS)
+        self._check_same_configuration(state)
+        n, v = self.num_objects, 2.0 * MAX_SPEED
+        out = {"goal": validation.state_goal(state, n), "held": validation.state_index(state, "held", n)}
+        out["xy"] = validation.state_array(state, "xy", (n, 2), ARENA_HALF - self.half + WALL_SLACK)
+        out["vel"] = validation.state_array(state, "vel", (n, 2), v)
+        out["agent_xy"] = validation.state_array(state, "agent_xy", (2,), ARENA_HALF - AGENT_RADIUS + WALL_SLACK)
+        out["agent_vel"] = validation.state_array(state, "agent_vel", (2,), v)
+        out["held_offset"] = validation.state_array(state, "held_offset", (2,), self.half + 1e-6)
+        support = out["support"] = validation.state_array(state, "support", (n,), n - 1, integer=True)
+        held = out["held"]
+        for i in range(n):  # the supports form stacks: no cycle, at most one box on each box, none on the held one
+            seen, s = {i}, support[i]
+            while s >= 0:
+                if s in seen:
+                    raise ValueError(f"state['support'] must form stacks, got a cycle through box {i}: {support.tolist()}")
+                seen.add(s)
+                s = support[s]
+        on = support[support >= 0]
+        if len(np.unique(on)) != len(on) or held in on:
+            raise ValueError(f"state['support'] must put at most one box on each box and none on the held one, got {support.tolist()}")
+        for i in np.flatnonzero(support >= 0):
+            if i != held and not np.allclose(out["xy"][i], out["xy"][support[i]], atol=1e-6):
+                raise ValueError(f"state['xy'] of box {i} must equal that of box {support[i]}, which it rests on")
+        touching = validation.state_array(state, "touching", (None,), n - 1, integer=True)
+        if held < 0 and len(touching) or len(np.unique(touching)) != len(touching) or np.any(touching < 0) or held in touching:
+            raise ValueError(f"state['touching'] must be distinct boxes other than the held one (none when nothing is held), got {touching.tolist()}")
+        out["touching"] = tuple(touching.tolist())
+        return out
 
     def intervene(self, state: dict[str, Any], index: int, row) -> dict[str, Any]:
         """The snapshot ``state`` with box ``index`` moved to where observation row ``row``
@@ -496,7 +528,7 @@ class StackingBoxEnv(ObjectEnv):
         state = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in state.items()}
         lim = ARENA_HALF - self.half
         state["xy"][index] = np.clip(np.asarray(row[:2], dtype=np.float64), -lim, lim)
-        state["vel"][index] = np.asarray(row[3:5], dtype=np.float64)
+        state["vel"][index] = np.clip(np.asarray(row[3:5], dtype=np.float64), -2.0 * MAX_SPEED, 2.0 * MAX_SPEED)
         state["support"][index] = -1
         state["support"][state["support"] == index] = -1
         if state["held"] == index:
