@@ -515,7 +515,7 @@ class MagneticBlocksEnv(ObjectEnv):
         if np.any(np.abs(bodies[:n, :2]) + reach[:, None] > ARENA_HALF + WALL_SLACK):
             raise ValueError(f"state['bodies'] must keep every block inside the arena [-{ARENA_HALF}, {ARENA_HALF}]^2")
         if np.any(np.abs(bodies[n, :2]) > ARENA_HALF - AGENT_RADIUS + WALL_SLACK):
-            raise ValueError(f"state['bodies'] must keep the agent (its last row) inside the arena")
+            raise ValueError("state['bodies'] must keep the agent (its last row) inside the arena")
         connected = validation.state_array(state, "connected", (n, n), 1.0, integer=True)
         if np.any(connected < 0) or np.any(connected != connected.T) or np.any(np.diag(connected)):
             raise ValueError(f"state['connected'] must be a symmetric 0/1 matrix with a zero diagonal, got {connected.tolist()}")
