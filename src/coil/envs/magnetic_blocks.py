@@ -217,6 +217,7 @@ class MagneticBlocksEnv(ObjectEnv):
             categoryBits=physics.CATEGORY_AGENT,
             maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
         )
+        self._bodies = self._blocks + [self._agent]  # every dynamic body, in creation order
         n = self.num_objects
         # x, y, angle, half, vx, vy, omega of every block (angle unwrapped, as Box2D keeps it);
         # its first four columns are the magnet kernel's input
@@ -340,6 +341,8 @@ class MagneticBlocksEnv(ObjectEnv):
             self._grab()
         force, torque = (MAX_FORCE * fx, MAX_FORCE * fy), MAX_TORQUE * torque
         agent = self._agent
+        # every step starts from contacts rebuilt from the poses and joints alone, as after set_state
+        physics.refresh_contacts(self._world, self._bodies)
         for _ in range(SUBSTEPS):
             agent.ApplyForceToCenter(force, True)
             agent.ApplyTorque(torque, True)
@@ -463,7 +466,8 @@ class MagneticBlocksEnv(ObjectEnv):
             raise RuntimeError("call reset() before get_state()")
         bodies = self._blocks + [self._agent]
         joints = []
-        # in the world's solving order, so that a restored world solves them in the same order
+        # in creation order (pybox2d lists Box2D's newest-first list reversed), so that a restored
+        # world, creating them in this order, solves them in the same order
         for joint in self._world.joints:
             a, b = bodies.index(joint.bodyA), bodies.index(joint.bodyB)
             joints.append((a, b, tuple(joint.GetLocalAnchorA()), tuple(joint.GetLocalAnchorB()), joint.GetReferenceAngle()))
@@ -491,7 +495,7 @@ class MagneticBlocksEnv(ObjectEnv):
         self._connected[:] = state["connected"]
         self._held = int(state["held"])
         agent = len(self._blocks)
-        for a, b, local_a, local_b, ref in reversed(state["joints"]):  # Box2D prepends new joints
+        for a, b, local_a, local_b, ref in state["joints"]:  # pybox2d lists joints in creation order
             joint = self._weld(bodies[a], bodies[b], local_a, local_b, ref)
             if a == agent:
                 self._grab_joint = joint

@@ -1,7 +1,8 @@
 """Box2D plumbing shared by coil's environments: the world, the walled arena, body snapshots.
 
 Everything here serves exact replay (``get_state`` / ``set_state``) as much as simulation:
-bodies never sleep and warm starting is off, because a snapshot cannot capture either.
+bodies never sleep and warm starting is off, because a snapshot cannot capture either, and
+``refresh_contacts`` rebuilds the contacts (which Box2D keeps between steps) before a step.
 """
 
 from __future__ import annotations
@@ -66,4 +67,21 @@ def after_teleport(world: b2.world) -> None:
     Box2D's step looks for new contact pairs after it has moved the bodies; asking for them now
     gives a restored world the contact set that the original had found at the end of its last step.
     """
+    world.contactManager.FindNewContacts()
+
+
+def refresh_contacts(world: b2.world, bodies) -> None:
+    """Give ``bodies`` fresh broad-phase proxies and contacts, as a world just built would have them.
+
+    Box2D keeps contacts between steps, and which contacts exist and in what order depends on the
+    history: a contact is made only when a proxy leaves its fattened AABB (so none is made between
+    two bodies whose weld was just destroyed until one of them moves far enough), and the solver
+    visits the contacts in their order of creation. Call this before every ``Step`` where replay must
+    be exact: turning each body off and on destroys its contacts and re-creates its proxies (under
+    the same ids) around its current pose, and one pair search then makes every contact at once, in
+    the broad phase's sorted pair order, so that a live world and a restored one step alike.
+    """
+    for body in bodies:  # one body at a time, so that each proxy gets its own id back
+        body.active = False
+        body.active = True
     world.contactManager.FindNewContacts()
