@@ -165,6 +165,23 @@ def test_grab_welds_the_touching_block_and_release_undoes_it():
     assert info["held"] == -1 and len(env._world.joints) == 0
 
 
+def agent_gap(env, i):
+    """Distance from the agent's rim to block i (negative: the agent is inside the block)."""
+    return float(mb._point_square_distances(env._agent_pose[:2], env._pose[i : i + 1, :3], env.half)[0]) - mb.AGENT_RADIUS
+
+
+def test_a_released_block_collides_with_the_agent_again_at_once():
+    # the weld had switched their collision off; after the release the agent pushes the block
+    # instead of passing into it (issue 28: it did, until its proxy left its fat AABB)
+    env, _, _ = make([[0.0, 0.0, 0.0], *FAR[:1]], agent=(-H - mb.AGENT_RADIUS - 0.01, 0.0, 0.0))
+    _, _, _, _, info = idle(env, grab=1.0)
+    assert info["held"] == 0
+    for _ in range(10):
+        _, _, _, _, info = env.step(np.array([1.0, 0.0, 0.0, -1.0]))
+        assert info["held"] == -1 and agent_gap(env, 0) > -0.01
+    assert env._pose[0, 0] > 0.3  # pushed along
+
+
 def relative_pose_to_agent(env, i):
     ax, ay, aa = env._agent_pose[:3]
     x, y, a = env._pose[i, :3]
@@ -261,6 +278,41 @@ def test_long_random_rollouts_stay_finite_and_inside_the_arena(num_objects, obje
         if trunc:
             obs, _ = env.reset()
     assert connections > 0 and grabs > 100  # the run exercised magnets and grabbing
+
+
+def wall_penetration(env):
+    """How far each block's footprint reaches beyond the walls; up to 0.02 is the two polygon skins."""
+    x, y, a = env._pose[:, 0], env._pose[:, 1], env._pose[:, 2]
+    reach = env.half * (np.abs(np.cos(a)) + np.abs(np.sin(a)))
+    return np.maximum(np.abs(x), np.abs(y)) + reach - mb.ARENA_HALF
+
+
+WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+def test_random_play_at_the_walls_never_sinks_a_block_into_them():
+    # a block against each wall, the agent beside one of them, then uniform random actions (issue
+    # 28: after a release the agent passed into the block, and the late contact shoved it into the
+    # wall; without the fix about 1 episode in 40 here sank a block 0.02 to 0.25 deep). Scale 0.66:
+    # at 0.33 a rarer effect remains (Box2D's TOI on a bullet block just released, about 1 in 170).
+    env = gym.make("coil/MagneticBlocks-v0", object_scale=0.66).unwrapped
+    rng = np.random.default_rng(28)
+    worst = (-1.0, None)
+    for episode in range(300):
+        angles = rng.uniform(-math.pi, math.pi, 4)
+        reach = env.half * (np.abs(np.cos(angles)) + np.abs(np.sin(angles)))
+        depth = mb.ARENA_HALF - reach - rng.uniform(0.0, 0.05, 4)
+        centres = WALL_NORMALS * depth[:, None] + WALL_NORMALS[:, ::-1] * rng.uniform(-1.5, 1.5, (4, 1))
+        k = rng.integers(4)
+        agent = centres[k] - WALL_NORMALS[k] * (reach[k] + mb.AGENT_RADIUS + 0.02)
+        layout = {"objects": np.column_stack([centres, angles]), "agent": agent}
+        env.reset(seed=episode, options={"layout": layout})
+        for t in range(40):
+            env.step(rng.uniform(-1, 1, 4))
+            pen = wall_penetration(env)
+            if pen.max() > worst[0]:
+                worst = (float(pen.max()), (episode, t, int(pen.argmax())))
+    assert worst[0] <= 0.02, f"a block {worst[0]:.3f} into a wall at (episode, step, block) {worst[1]}"
 
 
 def test_pilot_connects_a_to_b_on_a_clear_majority_of_layouts():

@@ -129,7 +129,10 @@ class MagneticBlocksEnv(ObjectEnv):
     ## Replay
     ``env.unwrapped.get_state()`` returns a snapshot (bodies, welds, the grab, connections) and
     ``set_state(state)`` restores it on this env or on another one made with the same arguments:
-    stepping from the restored state repeats the original's observations.
+    stepping from the restored state repeats the original's observations exactly. For that every
+    step starts from contacts rebuilt from the poses and joints alone, as a restored world has them
+    (since 2026-12-18; before, a block just let go passed into the agent for a few steps, and 0.2-3%
+    of replayed steps differed). A snapshot no play could reach raises ``ValueError``.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
