@@ -1,13 +1,18 @@
-"""Training speed: environment steps per second of coil's SAC against Stable-Baselines3's SAC.
+"""Training speed of the whole pipeline: environment steps per second of ``coil.train``.
 
-Both train on StackingBox with 4 objects, batch 256, one gradient step per environment step, after
-the same number of random warm-up steps; only the steps after warm-up are timed. coil uses its
-set-attention networks (default NetConfig), SB3 its ``MultiInputPolicy`` (default [256, 256]
-MLPs over the flattened, one-hot-goal observation). Both run in this one process with the same
-torch thread count, interleaved over rounds; the ratio is the median over rounds. Needs the
-``bench`` extra (stable-baselines3). Usage::
+For COIL-Forward, COIL-SF and SAC alone (``--method extrinsic``: the env's reward, no reward
+model) on Stacking Box with 3 objects and every default (batch 256, one update per env step, K = 4
+counterfactuals), on one torch thread. A rate is ``N / (t(W + 2N) - t(W + N))`` for two runs of
+``coil.train`` of W + N and W + 2N steps (W = the 1,000 warm-up steps), so that set-up, warm-up and
+the final evaluation cancel. Beside it, in the same process: the arithmetic of one training step
+(``torch.utils.flop_counter.FlopCounterMode`` over one reward-model update and one SAC update), the
+GFLOP/s that achieves, and the machine's single-thread float32 matmul rate at these shapes
+(1024x64 @ 64x64), the arithmetic's ceiling. Optionally (``--sb3``, the ``bench`` extra) SAC
+alone against Stable-Baselines3's SAC on Stacking Box with 4 objects. Usage::
 
-    python benchmarks/train_speed.py [--steps 1500] [--rounds 2] [--threads 1]
+    python benchmarks/train_speed.py [--steps 1000] [--rounds 2] [--sb3] [--out FILE]
+
+Runs against whichever coil is installed, so the same script times an older checkout too.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import argparse
 import json
 import platform
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,77 +30,147 @@ import numpy as np
 import torch
 
 import coil  # noqa: F401  (registers the environments)
-from coil.buffer import ReplayBuffer
-from coil.config import BufferConfig, NetConfig, SACConfig
-from coil.sac import SAC
+from coil.config import RunConfig, SACConfig, TrainConfig
 
-ENV_ID, NUM_OBJECTS, BATCH, WARMUP = "coil/StackingBox-v0", 4, 256, 500
-
-
-def coil_rate(steps: int, seed: int) -> float:
-    env = gym.make(ENV_ID, num_objects=NUM_OBJECTS)
-    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=BATCH, warmup_steps=WARMUP), NetConfig(), seed=seed)
-    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=WARMUP + steps))
-    rng = np.random.default_rng(seed)
-    env.action_space.seed(seed)
-    obs, _ = env.reset(seed=seed)
-    for t in range(WARMUP + steps):
-        if t == WARMUP:
-            start = time.perf_counter()
-        action = env.action_space.sample() if t < WARMUP else agent.act(obs)
-        next_obs, reward, term, trunc, _ = env.step(action)
-        buffer.add(obs, action, reward, next_obs, term)
-        obs = env.reset()[0] if term or trunc else next_obs
-        if t >= WARMUP:
-            agent.update(buffer.sample(BATCH, rng))
-    return steps / (time.perf_counter() - start)
+METHODS = ("coil-forward", "coil-sf", "extrinsic")
+WARMUP = SACConfig().warmup_steps
 
 
-def sb3_rate(steps: int, seed: int) -> float:
+def config(method: str, steps: int, out: Path) -> RunConfig:
+    """The defaults, with one evaluation episode at the end only."""
+    return RunConfig(train=TrainConfig(method=method, steps=steps, eval_every=10**9, eval_episodes=1, threads=1, out=str(out)))
+
+
+def train_seconds(method: str, steps: int) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        coil.train(config(method, steps, Path(tmp) / "run"))
+        return time.perf_counter() - start
+
+
+def pipeline_rate(method: str, steps: int) -> float:
+    """Env steps per second after the warm-up, set-up and evaluation cancelled out."""
+    short, long = train_seconds(method, WARMUP + steps), train_seconds(method, WARMUP + 2 * steps)
+    return steps / (long - short)
+
+
+def step_gflop(method: str) -> float:
+    """GFLOP of one training step (the reward model's update, then SAC's) after the warm-up."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from coil.trainer import Run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Run(config(method, WARMUP + 1, Path(tmp) / "run"))
+        obs, _ = run.env.reset(seed=0)
+        for _ in range(WARMUP):
+            obs, done = collect(run, obs, run.env.action_space.sample())
+            obs = run.env.reset()[0] if done else obs
+        batch = run.buffer.sample(256, run.rng, run.relabel)
+        counter = FlopCounterMode(display=False)
+        with counter:
+            if run.reward.optimizer is not None:
+                run.reward.update(batch)
+            run.agent.update(batch, run.reward)
+            run.agent.act(obs)
+        return counter.get_total_flops() / 1e9
+
+
+def collect(run, obs, action):
+    """One env step into the buffer, through whichever trainer API this coil has."""
+    if hasattr(run, "collect"):
+        return run.collect(obs, action)
+    next_obs, r, terminated, truncated, _ = run.env.step(action)
+    run.buffer.add(obs, action, r, next_obs, terminated)
+    return next_obs, terminated or truncated
+
+
+def matmul_gflops(seconds: float = 1.0) -> float:
+    a, b = torch.randn(1024, 64), torch.randn(64, 64)
+    for _ in range(100):
+        a @ b
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(100):
+            a @ b
+        n += 100
+    return n * 2 * 1024 * 64 * 64 / (time.perf_counter() - start) / 1e9
+
+
+def sb3_rates(steps: int, seed: int) -> tuple[float, float]:
+    """SAC alone in coil and in Stable-Baselines3, Stacking Box with 4 objects, steps/s after 500 random."""
     from stable_baselines3 import SAC as SB3SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from coil.buffer import ReplayBuffer
+    from coil.config import BufferConfig, NetConfig
+    from coil.sac import SAC
+
+    warmup, env = 500, gym.make("coil/StackingBox-v0", num_objects=4)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(warmup_steps=warmup), NetConfig(), seed=seed)
+    buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=warmup + steps))
+    rng, (obs, _) = np.random.default_rng(seed), env.reset(seed=seed)
+    for t in range(warmup + steps):
+        if t == warmup:
+            start = time.perf_counter()
+        action = env.action_space.sample() if t < warmup else agent.act(obs)
+        next_obs, reward, term, trunc, _ = env.step(action)
+        buffer.add(obs, action, reward, next_obs, term)
+        obs = env.reset()[0] if term or trunc else next_obs
+        if t >= warmup:
+            agent.update(buffer.sample(256, rng))
+    coil_rate = steps / (time.perf_counter() - start)
+
     class Clock(BaseCallback):
         def _on_step(self) -> bool:
-            if self.num_timesteps == WARMUP:
+            if self.num_timesteps == warmup:
                 self.start = time.perf_counter()
             return True
 
-    env = gym.make(ENV_ID, num_objects=NUM_OBJECTS)
-    model = SB3SAC(
-        "MultiInputPolicy", env, batch_size=BATCH, learning_starts=WARMUP, train_freq=1, gradient_steps=1, seed=seed, device="cpu"
-    )
+    model = SB3SAC("MultiInputPolicy", env, batch_size=256, learning_starts=warmup, train_freq=1, gradient_steps=1, seed=seed, device="cpu")
     clock = Clock()
-    model.learn(total_timesteps=WARMUP + steps, callback=clock)
-    return steps / (time.perf_counter() - clock.start)
+    model.learn(total_timesteps=warmup + steps, callback=clock)
+    return coil_rate, steps / (time.perf_counter() - clock.start)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=1500, help="timed training steps per run")
-    parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for both")
+    parser.add_argument("--steps", type=int, default=1000, help="timed steps N per rate")
+    parser.add_argument("--rounds", type=int, default=2, help="rates per method (interleaved); the median is reported")
+    parser.add_argument("--sb3", action="store_true", help="also SAC alone against Stable-Baselines3's")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_speed.json")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    torch.set_num_threads(1)
 
-    rates = {"coil SAC (set attention)": [], "SB3 SAC (MultiInputPolicy)": []}
-    for r in range(args.rounds):
-        rates["coil SAC (set attention)"].append(coil_rate(args.steps, r))
-        rates["SB3 SAC (MultiInputPolicy)"].append(sb3_rate(args.steps, r))
-    ratio = statistics.median(a / b for a, b in zip(*rates.values()))
+    rates = {m: [] for m in METHODS}
+    peaks = [matmul_gflops()]
+    for _ in range(args.rounds):
+        for method in METHODS:
+            rates[method].append(pipeline_rate(method, args.steps))
+        peaks.append(matmul_gflops())
+    peak = statistics.median(peaks)
+    table = {}
+    for method in METHODS:
+        rate, gflop = statistics.median(rates[method]), step_gflop(method)
+        table[method] = {"steps_per_second": round(rate, 1), "all_rates": [round(r, 1) for r in rates[method]],
+                         "gflop_per_step": round(gflop, 3), "achieved_gflops": round(rate * gflop, 1), "share_of_matmul_peak": round(rate * gflop / peak, 2)}  # fmt: skip
+        print(f"{method:<14} {rate:6.1f} steps/s  {gflop:.3f} GFLOP/step  {rate * gflop:5.1f} GFLOP/s  ({rate * gflop / peak:.0%} of the matmul rate)")
+    print(f"single-thread matmul 1024x64 @ 64x64: {peak:.1f} GFLOP/s")
     result = {
-        "command": f"python benchmarks/train_speed.py --steps {args.steps} --rounds {args.rounds} --threads {args.threads}",
+        "command": f"python benchmarks/train_speed.py --steps {args.steps} --rounds {args.rounds}" + " --sb3" * args.sb3,
+        "coil": str(Path(coil.__file__).parent),
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}, torch {torch.__version__}",
-        "env": f"{ENV_ID}, {NUM_OBJECTS} objects, batch {BATCH}, 1 update per env step",
-        "steps_per_second": {k: [round(v, 1) for v in vs] for k, vs in rates.items()},
-        "coil_over_sb3_median": round(ratio, 2),
+        "setting": "coil/StackingBox-v0, 3 objects, every default, 1 torch thread",
+        "pipelines": table,
+        "matmul_gflops": round(peak, 1),
     }
+    if args.sb3:
+        pairs = [sb3_rates(args.steps, seed) for seed in range(args.rounds)]
+        result["sac_vs_sb3"] = {"coil": [round(a, 1) for a, _ in pairs], "sb3": [round(b, 1) for _, b in pairs],
+                                "ratio_median": round(statistics.median(a / b for a, b in pairs), 2)}  # fmt: skip
+        print(f"SAC alone, StackingBox-4: coil / SB3 = {result['sac_vs_sb3']['ratio_median']:.2f}x")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    for k, vs in rates.items():
-        print(f"{k:<28} {statistics.median(vs):7.1f} env steps/s")
-    print(f"coil / SB3: {ratio:.2f}x")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,10 @@ def _same_info(i1, i2):
     return i1["held"] == i2["held"] and i1["is_success"] == i2["is_success"] and np.array_equal(i1["connected"], i2["connected"])
 
 
-def test_magnetic_blocks_replay_is_exact_in_mixed_play(episodes=48, steps=150):
+def replay_mismatches(episodes: int, steps: int = 150) -> dict[str, int]:
+    """Counts over ``episodes`` of mixed play: one-step checks (restore + one step, from every
+    snapshot) and replays (restore + the rest of the episode, from 2 snapshots), with how many
+    differed by more than TOL, and how many snapshots held a block or had a magnet weld."""
     one_step_bad, replay_bad, one_step_checks, replays, held_steps, welded_steps = 0, 0, 0, 0, 0, 0
     for ep in range(episodes):
         n, scale = CONFIGS[ep % len(CONFIGS)]
@@ -52,6 +55,12 @@ def test_magnetic_blocks_replay_is_exact_in_mixed_play(episodes=48, steps=150):
                 if _diff(o, future[k][0]) > TOL or not _same_info(inf, future[k][1]):
                     replay_bad += 1
                     break
+    return {"episodes": episodes, "one_step_checks": one_step_checks, "one_step_mismatches": one_step_bad, "replays": replays,
+            "replay_mismatches": replay_bad, "snapshots_holding": held_steps, "snapshots_welded": welded_steps}  # fmt: skip
+
+
+def test_magnetic_blocks_replay_is_exact_in_mixed_play():
+    counts = replay_mismatches(48)
     # the fuzz exercised grabs and magnet welds, where replay used to split
-    assert held_steps > 0.1 * one_step_checks and welded_steps > 0.02 * one_step_checks
-    assert (one_step_bad, replay_bad) == (0, 0), f"{one_step_bad}/{one_step_checks} one-step and {replay_bad}/{replays} replay mismatches"
+    assert counts["snapshots_holding"] > 0.1 * counts["one_step_checks"] and counts["snapshots_welded"] > 0.02 * counts["one_step_checks"]
+    assert (counts["one_step_mismatches"], counts["replay_mismatches"]) == (0, 0), counts
