@@ -69,7 +69,7 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # ## Train COIL-Forward
 #
 # Two objects (fewer is not easier here: with the current defaults docs/results.md's three-object
-# main command reached 0.40 at 20,000 steps, this run 0.12). Learning takes tens of thousands of
+# main command reached 0.40 at 20,000 steps, this run 0.14). Learning takes tens of thousands of
 # steps: each step costs one gradient step of the forward model, the counterfactual reward on the
 # batch ($K = 4$ versions of B per transition) and one SAC step, about 30 ms on one core, so the
 # full budget of 40,000 steps per run takes 20 to 25 minutes on a 2-core CPU. Every `eval_every`
@@ -174,14 +174,14 @@ plt.legend()
 plt.show()
 
 # %% [markdown]
-# What to expect at the full budget (this notebook, run without `COIL_SMOKE` on a 2-core CPU,
-# 20 to 25 minutes per run; measured with the current defaults, hindsight goals included):
-# COIL-Forward reached 0.02, 0.04, 0.06, 0.12, 0.26, 0.32, 0.28 and 0.38 at 5,000 ... 40,000
-# steps, holding A in 11-33% of the steps, and still climbing (on three objects, docs/results.md's
-# diagnosis of the failed episodes: the cursor mostly stops just short of A). Forward-Curiosity, same budget and seed: 0.24
-# at its best (20,000 steps), then 0.10, 0.18, 0.04 and 0.00 at 40,000; it grabs A (up to 41% of
-# the steps) but rarely puts it on B. One run of each method is an anecdote: evaluations swing by
-# 0.1-0.2 between checkpoints, and seeds differ.
+# What the full budget gave in the run stored in this notebook (`python tutorials/execute.py`,
+# 2026-12-18, a 2-core CPU shared with other jobs, 36 and 21 minutes): COIL-Forward reached 0.04,
+# 0.10, 0.14, 0.14, 0.14, 0.18, 0.22 and 0.28 at 5,000 ... 40,000 steps, holding A in 7-21% of the
+# steps, and still climbing (on three objects, docs/results.md's diagnosis of the failed episodes:
+# the cursor mostly stops just short of A). Forward-Curiosity, same budget and seed: 0.08 at its
+# best (10,000 steps), 0.04 at 40,000; it grabs A (up to 29% of the steps) but rarely puts it on
+# B. One run of each method is an anecdote: evaluations swing by 0.1-0.2 between checkpoints, and
+# seeds differ.
 # The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
 # objects with several seeds; its committed figure, if you have the repository:
 

@@ -403,10 +403,11 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
 
 
 def progress_bar(total: int, initial: int):
-    """A tqdm bar for a terminal; in a log file (not a TTY), one line a minute at most."""
+    """A tqdm bar for a terminal; in a log file or a notebook's stored output (not a TTY), one line
+    a minute at most."""
     import sys
 
     from tqdm import tqdm
 
-    interactive = sys.stderr.isatty()
-    return tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True, mininterval=0.1 if interactive else 60.0)
+    every = 0.1 if sys.stderr.isatty() else 60.0
+    return tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True, mininterval=every, maxinterval=max(10.0, every))
