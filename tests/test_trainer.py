@@ -233,3 +233,18 @@ def test_two_seeded_runs_are_identical_but_for_the_clock(tmp_path, method):
     assert [[r[k] for k in columns] for r in metrics(tmp_path / "a")] == [[r[k] for k in columns] for r in metrics(tmp_path / "b")]
     a, b = (list(_tensors(load_checkpoint(tmp_path / name / CHECKPOINT))) for name in ("a", "b"))
     assert len(a) == len(b) > 50 and all(torch.equal(x, y) for x, y in zip(a, b))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("method", ["coil-forward", "coil-sf", "oracle"])
+def test_a_run_trains_end_to_end_on_a_cuda_device(tmp_path, method):
+    config = tiny(tmp_path / method, method=method, steps=120)
+    config = dataclasses.replace(config, sac=dataclasses.replace(config.sac, device="cuda"))
+    assert train(config)["step"] == 120
+    assert all(t.device.type == "cpu" for t in _all_tensors(load_checkpoint(tmp_path / method / CHECKPOINT)))  # loaded to the CPU
+
+
+def _all_tensors(state):
+    from coil.trainer import _tensors
+
+    return list(_tensors(state))

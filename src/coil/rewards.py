@@ -111,7 +111,8 @@ class RunningScale(nn.Module):
     def forward(self, r: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
             m = (r.detach() ** 2).mean()
-            self.mean_square.copy_(m if self.count == 0 else (1 - self.momentum) * self.mean_square + self.momentum * m)
+            # torch.where, not an if on a tensor: no wait for the device at every reward
+            self.mean_square.copy_(torch.where(self.count == 0, m, (1 - self.momentum) * self.mean_square + self.momentum * m))
             self.count += 1
         return r / (self.mean_square.sqrt() + self.eps)
 
