@@ -114,6 +114,18 @@ def test_resume_continues_where_the_run_stopped(tmp_path):
     assert read_config(run).train.steps == 240  # the new target is the run's own
 
 
+def test_on_evaluation_sees_each_row_of_metrics_csv_once_its_checkpoint_is_written(tmp_path):
+    run, seen = tmp_path / "run", []
+
+    def on_evaluation(row):
+        seen.append((row, load_checkpoint(run / CHECKPOINT)["step"]))
+
+    train(tiny(run, steps=120), on_evaluation=on_evaluation)
+    train(extended(run, 240), resume=True, on_evaluation=on_evaluation)
+    assert [checkpoint_step for _, checkpoint_step in seen] == [120, 240]
+    assert [{k: f"{v:.6g}" if isinstance(v, float) else str(v) for k, v in row.items()} for row, _ in seen] == metrics(run)
+
+
 def test_resume_refuses_another_config_or_a_missing_checkpoint(tmp_path):
     run = tmp_path / "run"
     train(tiny(run, steps=120))

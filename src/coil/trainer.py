@@ -14,6 +14,7 @@ import dataclasses
 import json
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -146,8 +147,9 @@ class Run:
         changes = self.config.reward.change_batch if for_model else 0.0
         return self.buffer.sample(self.config.sac.batch_size, self.rng, self.relabel, changes)
 
-    def log(self, evaluation: dict, info: dict) -> None:
-        """Append an evaluation to metrics.csv, then write the checkpoint (and the buffer)."""
+    def log(self, evaluation: dict, info: dict) -> dict:
+        """Append an evaluation to metrics.csv, then write the checkpoint (and the buffer); returns
+        the row (losses not yet computed are empty strings)."""
         elapsed = time.perf_counter() - self.started
         row = {
             "step": self.step,
@@ -161,6 +163,7 @@ class Run:
         if self.config.train.save_buffer:  # first: a checkpoint never points past its buffer
             _save(self.buffer_state(), self.out / BUFFER)
         _save(self.state_dict(), self.out / CHECKPOINT)
+        return row
 
     def begin(self) -> None:
         """A new run directory: config.json and the header of metrics.csv (and a fine-tuning start)."""
@@ -367,11 +370,12 @@ def open_run(config: RunConfig, resume: bool) -> Run:
     return run
 
 
-def train(config: RunConfig, resume: bool = False, progress: bool = False) -> dict:
+def train(config: RunConfig, resume: bool = False, progress: bool = False, on_evaluation: Callable[[dict], None] | None = None) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
     With ``resume=True`` the run in ``config.train.out`` continues from its checkpoint up to
-    ``config.train.steps`` (see :func:`open_run`)."""
+    ``config.train.steps`` (see :func:`open_run`). ``on_evaluation`` is called with each row of
+    metrics.csv once it and the checkpoint are written (``coil sweep`` reports it to Ray Tune)."""
     run = open_run(config, resume)
     c, env, agent, reward = config, run.env, run.agent, run.reward
     bar = progress_bar(c.train.steps, run.step) if progress else None
@@ -392,7 +396,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False) -> di
         # evaluate the deterministic policy, log, checkpoint
         if run.step % c.train.eval_every == 0 or run.step == c.train.steps:
             evaluation = evaluate(agent, run.eval_env, c.train.eval_episodes)
-            run.log(evaluation, info)
+            row = run.log(evaluation, info)
+            if on_evaluation is not None:
+                on_evaluation(row)
             if bar is not None:
                 bar.set_postfix(success=f"{evaluation['success_rate']:.2f}", refresh=False)
         if bar is not None:
