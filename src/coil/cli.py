@@ -1,8 +1,9 @@
-"""The ``coil`` command line: ``train``, ``eval``, ``plot`` and ``demo``.
+"""The ``coil`` command line: ``train``, ``sweep``, ``eval``, ``plot``, ``analyze`` and ``demo``.
 
-The options of ``coil train`` are generated from the config dataclasses (``coil.config``): every
-field of ``TrainConfig`` is ``--field-name``, every field of the other sections is
-``--section-field-name`` (``--sac-gamma``, ``--net-hidden``, ...), with the field's help text.
+The options of ``coil train`` and ``coil sweep`` are generated from the config dataclasses
+(``coil.config``): every field of ``TrainConfig`` is ``--field-name``, every field of the other
+sections is ``--section-field-name`` (``--sac-gamma``, ``--net-hidden``, ...), with the field's
+help text; ``coil sweep`` takes a list for each field of its grid (``GRID``).
 """
 
 from __future__ import annotations
@@ -51,12 +52,13 @@ def option_name(section: str, field: str) -> str:
     return f"--{name}" if section == "train" else f"--{section}-{name}"
 
 
-def add_config_options(parser: argparse.ArgumentParser) -> None:
+def add_config_options(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
+    """An option per config field, but for the positional ENV_ID and the train fields in ``skip``."""
     for section, cls in SECTIONS.items():
         group = parser.add_argument_group(f"{section} options", cls.__doc__.strip().splitlines()[0])
         for f in dataclasses.fields(cls):
-            if (section, f.name) == ("train", "env_id"):
-                continue  # the positional ENV_ID
+            if section == "train" and f.name in ("env_id", *skip):
+                continue
             default = f.default if f.default is not dataclasses.MISSING else None
             choices = f.metadata.get("choices")
             group.add_argument(
@@ -68,6 +70,28 @@ def add_config_options(parser: argparse.ArgumentParser) -> None:
                 choices=choices,
                 help=f"{f.metadata['help']} (default: {default})",
             )
+
+
+GRID = ("method", "seed", "num_objects")
+"""The train fields that ``coil sweep`` takes a list of: its grid."""
+
+
+def add_grid_options(parser: argparse.ArgumentParser) -> None:
+    """``--method``, ``--seed`` and ``--num-objects`` as lists (``args.grid_method``, ...)."""
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    group = parser.add_argument_group("grid", "one run for every method, seed and number of objects")
+    for name in GRID:
+        f = fields[name]
+        group.add_argument(
+            option_name("train", name),
+            dest=f"grid_{name}",
+            nargs="+",
+            type=_parser_for(str(f.type)),
+            default=[f.default],
+            metavar=None if f.metadata["choices"] else str(f.type).split("|")[0].strip().upper(),
+            choices=f.metadata["choices"],
+            help=f"{f.metadata['help']}, one or more (default: {f.default})",
+        )
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
@@ -99,6 +123,21 @@ def train_command(args: argparse.Namespace) -> dict:
     png = Path(config.train.out) / "success.png"
     plot_runs([Path(config.train.out)], png)
     return {**result, "plot": str(png)}
+
+
+def sweep_command(args: argparse.Namespace) -> dict:
+    from coil.sweep import grid, grid_points, run_sweep, write_report
+
+    base, out = config_from_args(args), Path(args.out)
+    runs = grid(base, out, grid_points(args.grid_method, args.grid_seed, args.grid_num_objects))
+    result = run_sweep(runs, out / "tune", address=args.address, cpus=args.cpus)
+    write_report(out, out / "sweep", base.train.env_id.split("/")[-1], " ".join(args.command_line), methods=args.grid_method)
+    if result["failed"]:
+        errors = "; ".join(f"{name}: {error}" for name, error in result["failed"].items())
+        raise ValueError(f"{len(result['failed'])} of {len(runs)} runs failed ({errors}); their logs are in {out / 'tune'}")
+    if result["unfinished"]:
+        raise KeyboardInterrupt(f"{', '.join(result['unfinished'])} unfinished; the same command resumes them")
+    return {"out": str(out), **result, "report": str(out / "sweep.md")}
 
 
 def eval_command(args: argparse.Namespace) -> dict:
@@ -264,6 +303,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_options(p)
     p.set_defaults(handler=train_command)
 
+    p = sub.add_parser("sweep", help="train a grid of runs (methods x seeds x numbers of objects) as Ray Tune trials, resumable; then a report")
+    p.add_argument("env_id", nargs="?", default=None, help=f"environment id (default: {TrainConfig.env_id})")
+    p.add_argument("--out", metavar="DIR", default="runs/sweep", help="DIR/<N>obj-<method>-s<seed>/ for each run, DIR/sweep.{md,csv,png} for the report, DIR/tune/ for Tune's records")
+    p.add_argument("--address", default=None, help="run on an existing Ray cluster: auto, or its head's HOST:PORT (default: Ray on this machine only)")
+    p.add_argument("--cpus", type=positive_int, default=None, help="CPUs that Ray on this machine may use, one per run at a time (default: every core)")
+    add_grid_options(p)
+    add_config_options(p, skip=(*GRID, "out"))
+    p.set_defaults(handler=sweep_command)
+
     p = sub.add_parser("eval", help="evaluate a run's checkpoint, print JSON")
     p.add_argument("run_dir", metavar="DIR", help="a run directory written by coil train")
     p.add_argument("--num-objects", type=positive_int, default=None, help="evaluate on this many objects instead")
@@ -301,11 +349,15 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv or ["train"])  # plain `coil` is `coil train`
     except SystemExit as done:  # --help, --version, or a one-line usage error
         return int(done.code or 0)
+    args.command_line = ["coil", *(argv or ["train"])]  # for records of how a result was made
     try:
         result = args.handler(args)
     except ValueError as err:
         print(f"coil {args.command}: error: {' '.join(str(err).split())}", file=sys.stderr)  # one line
         return 2
+    except KeyboardInterrupt as stop:  # Ctrl-C: a run keeps its last checkpoint
+        print(f"coil {args.command}: interrupted{': ' * bool(str(stop))}{stop}", file=sys.stderr)
+        return 130
     print(result if isinstance(result, str) else json.dumps(result, indent=2))
     return 0
 

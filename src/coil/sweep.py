@@ -1,0 +1,281 @@
+"""Campaigns of runs as Ray Tune trials, and their report: the paper's Figure 3 is a grid of
+methods x seeds x numbers of objects, each point one :func:`coil.train` run.
+
+:func:`run_sweep` runs such a grid on one machine or on a Ray cluster (issue 31). Each trial is one
+run in its own directory ``DIR/<N>obj-<method>-s<seed>/`` (config.json, metrics.csv, checkpoint.pt)
+with 1 CPU and 1 torch thread, and reports every evaluation to Tune. Running the same grid again
+skips the finished runs, continues the unfinished ones from their checkpoints (as ``coil train
+--resume`` does) and starts the new ones; Ctrl-C stops the trials at their last checkpoint.
+:func:`write_report` aggregates a folder of runs into a Markdown table, a CSV and a figure.
+``coil sweep`` calls both; docs/sweeps.md shows it on a laptop and on a cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import os
+import secrets
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from coil.config import METHODS, RunConfig, TrainConfig
+from coil.trainer import CHECKPOINT, CONFIG, METRICS, evaluate, load_agent, make_env, read_config, read_metrics_rows, train
+
+log = logging.getLogger(__name__)
+
+RAY_TEMP = Path(tempfile.gettempdir()) / "coil-ray"  # Ray's sockets and logs; short, as a socket path has at most 107 bytes
+SAMPLED = "eval_stochastic.json"  # a finished run's last checkpoint evaluated with sampled actions
+FREE_FIELDS = (("train", "steps"), ("train", "out"))  # what a resumed run may change (see coil.trainer.open_run)
+
+
+def run_name(num_objects: int | None, method: str, seed: int) -> str:
+    return f"{num_objects}obj-{method}-s{seed}"
+
+
+def grid_points(methods, seeds, objects) -> list[tuple[int | None, str, int]]:
+    """(objects, method, seed) of every point of the grid, repeats dropped: every method's first
+    seed before any second seed, so that a campaign cut short has all its methods."""
+    return [(n, method, seed) for n in dict.fromkeys(objects) for seed in dict.fromkeys(seeds) for method in dict.fromkeys(methods)]
+
+
+def grid(base: RunConfig, out: Path, points) -> dict[str, RunConfig]:
+    """The runs of ``points`` (objects, method, seed) by name: ``base`` with that method, seed and
+    number of objects, in ``out/<name>``. Raises ``ValueError`` for an unknown method."""
+    out = Path(out).resolve()  # a trial runs in a Ray worker, maybe on another host
+    runs = {}
+    for n, method, seed in points:
+        name = run_name(n, method, seed)
+        train_config = dataclasses.replace(base.train, method=method, seed=seed, num_objects=n, out=str(out / name))
+        runs[name] = dataclasses.replace(base, train=train_config)
+    return runs
+
+
+def last_step(run_dir: Path) -> int:
+    """The step of a run directory's last evaluation (0 if it has none)."""
+    if not (Path(run_dir) / METRICS).exists():
+        return 0
+    rows = read_metrics_rows(run_dir)
+    return int(float(rows[-1]["step"])) if rows else 0
+
+
+def status(config: RunConfig) -> str:
+    """What a sweep does with a run: ``finished`` (skip it), ``resume`` (from its checkpoint) or
+    ``new`` (from step 0). Raises ``ValueError`` if its directory holds a run of another config."""
+    out = Path(config.train.out)
+    if not (out / CONFIG).exists():
+        return "new"
+    saved, given = read_config(out).to_dict(), config.to_dict()
+    changed = [
+        f"{section}.{key} is {saved[section][key]!r} there, {value!r} here"
+        for section, fields in given.items()
+        for key, value in fields.items()
+        if (section, key) not in FREE_FIELDS and saved[section][key] != value
+    ]
+    if changed:
+        raise ValueError(f"{out} holds a run with another config ({'; '.join(changed)}): give the sweep another --out, or remove that run")
+    if last_step(out) >= config.train.steps:
+        return "finished"
+    return "resume" if (out / CHECKPOINT).exists() else "new"
+
+
+def run_trial(params: dict, configs: dict[str, dict]) -> None:
+    """One Tune trial: the run ``params["run"]``, from its checkpoint if it has one, each evaluation
+    reported to Tune; then its last checkpoint with sampled actions (:func:`sampled_success`)."""
+    from ray import tune
+
+    config = RunConfig.from_dict(configs[params["run"]])
+    resume = (Path(config.train.out) / CHECKPOINT).exists()
+    if not resume and last_step(config.train.out) > 0:
+        log.warning("%s has evaluations but no checkpoint: it starts again from step 0", config.train.out)
+    train(config, resume=resume, on_evaluation=lambda row: tune.report({k: v for k, v in row.items() if v != ""}))
+    sampled_success(Path(config.train.out))
+
+
+def trial_resources(config: RunConfig) -> dict[str, float]:
+    """What a trial holds: one CPU per torch thread (one by default), a GPU if it trains on one."""
+    return {"cpu": config.train.threads, "gpu": float(config.sac.device == "cuda")}
+
+
+def start_ray(address: str | None, cpus: int | None) -> None:
+    """Join the cluster at ``address`` (``auto``: the one this host belongs to), or else start Ray
+    on this machine with ``cpus`` CPUs (default: every core), without dashboard, its files in
+    :data:`RAY_TEMP` and a new authentication token in its environment: nothing under the home
+    directory. Either way no usage statistics are sent."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")  # trials keep this working directory (a relative --init-from)
+    import ray
+
+    if address is not None:
+        ray.init(address=address)  # with the cluster's token, if it has one (docs/sweeps.md)
+        return
+    os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))  # else Ray writes one to ~/.ray/auth_token
+    ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, _temp_dir=str(RAY_TEMP))
+
+
+def run_sweep(
+    runs: dict[str, RunConfig], storage: Path, address: str | None = None, cpus: int | None = None, time_budget_s: float | None = None
+) -> dict:
+    """Train every run of ``runs`` that is not finished yet as a Ray Tune trial, Tune's own records
+    in ``storage``; ``time_budget_s`` stops every trial at its last checkpoint after that long.
+    Returns which runs were skipped, resumed, started, and which are still unfinished or failed
+    (name: error). Bad input (a directory holding another run, ``cpus`` with ``address``) raises
+    ``ValueError`` before Ray starts."""
+    if address is not None and cpus is not None:
+        raise ValueError("--cpus sizes a Ray instance on this machine; a cluster (--address) has its own CPUs")
+    states = {name: status(config) for name, config in runs.items()}
+    todo = [name for name, state in states.items() if state != "finished"]
+    summary = {state: [name for name in runs if states[name] == state] for state in ("finished", "resume", "new")}
+    failed = run_trials({name: runs[name] for name in todo}, storage, address, cpus, time_budget_s) if todo else {}
+    unfinished = [name for name in todo if last_step(runs[name].train.out) < runs[name].train.steps]
+    return {"skipped": summary["finished"], "resumed": summary["resume"], "started": summary["new"], "unfinished": unfinished, "failed": failed}
+
+
+def run_trials(runs: dict[str, RunConfig], storage: Path, address, cpus, time_budget_s) -> dict[str, str]:
+    """Run ``runs`` as the trials of one Tune experiment; returns the failed ones' errors by name."""
+    import ray
+    from ray import tune
+
+    start_ray(address, cpus)
+    # on Ctrl-C Tune suggests Tuner.restore; here the same sweep again resumes, with new runs too
+    logging.getLogger("ray.tune.tune").addFilter(lambda record: "Tuner.restore" not in record.getMessage())
+    try:
+        trainable = tune.with_parameters(run_trial, configs={name: config.to_dict() for name, config in runs.items()})
+        tuner = tune.Tuner(
+            tune.with_resources(trainable, lambda params: trial_resources(runs[params["run"]])),
+            param_space={"run": tune.grid_search(list(runs))},
+            tune_config=tune.TuneConfig(
+                time_budget_s=time_budget_s,
+                trial_name_creator=lambda trial: trial.config["run"],
+                trial_dirname_creator=lambda trial: trial.config["run"],
+            ),
+            run_config=tune.RunConfig(storage_path=str(Path(storage).resolve()), name=time.strftime("sweep-%Y-%m-%d_%H-%M-%S"), verbose=1),
+        )
+        results = tuner.fit()
+    finally:
+        ray.shutdown()
+    return {result.config["run"]: " ".join(f"{type(result.error).__name__}: {result.error}".split()) for result in results if result.error}
+
+
+def sampled_success(run_dir: Path) -> float:
+    """A finished run's final success rate with actions sampled from its policy instead of taking
+    its mean (``coil eval --stochastic`` on the run's evaluation episodes), cached in the run
+    directory as ``eval_stochastic.json`` for the checkpoint's step, the run's last."""
+    import torch
+
+    run_dir = Path(run_dir)
+    cache, steps = run_dir / SAMPLED, read_config(run_dir).train.steps
+    cached = json.loads(cache.read_text()) if cache.exists() else None
+    if cached is None or cached["step"] != steps:
+        agent, config, step = load_agent(run_dir)
+        torch.set_num_threads(config.train.threads)
+        result = evaluate(agent, make_env(config.train), config.train.eval_episodes, deterministic=False)
+        cached = {
+            "run": run_dir.name, "step": step, "env": config.train.env_id, "num_objects": config.train.num_objects,
+            "object_scale": config.train.object_scale, "episodes": config.train.eval_episodes, "policy": "stochastic", **result,
+        }  # fmt: skip
+        cache.write_text(json.dumps(cached, indent=2) + "\n")
+    return cached["success_rate"]
+
+
+def write_report(runs_dir: Path, stem: Path, title: str, command: str, methods=METHODS) -> str | None:
+    """Aggregate every run in ``runs_dir`` into ``<stem>.csv`` (every evaluation), ``<stem>.md``
+    (per number of objects and method: seeds finished, seeds under way, final, best and
+    sampled-action success) and ``<stem>.png`` (:func:`plot`; ``methods`` fixes the colours).
+    ``command`` is what produced it. Returns the table, or None if there are no runs yet."""
+    runs = sorted(p for p in Path(runs_dir).glob("*obj-*-s*") if (p / METRICS).exists())
+    configs = {path: read_config(path).train for path in runs}
+    finished = {path for path, train in configs.items() if last_step(path) >= train.steps}
+    rows = [evaluation_row(configs[path], r) for path in runs for r in read_metrics_rows(path)]
+    if not rows:
+        return None
+    stem = Path(stem)
+    with stem.parent.joinpath(f"{stem.name}.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    table = summary_table(configs, finished)
+    scales = {train.object_scale for train in configs.values()}
+    size = f", objects {scales.pop():g} times the default size" if scales != {1.0} and len(scales) == 1 else ""
+    episodes = max(train.eval_episodes for train in configs.values())
+    stem.parent.joinpath(f"{stem.name}.md").write_text(
+        f"{title}{size}, evaluation success rate ({episodes} episode{'s' * (episodes != 1)}, deterministic policy, random goals);\n"
+        "success columns over the finished seeds (their last evaluation, their best one, and the last checkpoint evaluated\n"
+        "with actions sampled from the policy); seeds still training show their latest evaluation.\n"
+        f"Produced by `{command}`.\n\n{table}\n"
+    )
+    plot(configs, stem.parent / f"{stem.name}.png", title, methods)
+    return table
+
+
+def evaluation_row(train: TrainConfig, r: dict[str, str]) -> dict:
+    """One evaluation of a run, as the report's CSV holds it."""
+    return {
+        "objects": train.num_objects,
+        "method": train.method,
+        "seed": train.seed,
+        "step": int(float(r["step"])),
+        "success_rate": float(r["success_rate"]),
+        "interaction_fraction": float(r["interaction_fraction"]),
+        "holding_a_fraction": float(r["holding_a_fraction"]) if r.get("holding_a_fraction") else "",
+        "wall_s": float(r["wall_s"]),
+    }
+
+
+def summary_table(configs: dict[Path, TrainConfig], finished: set[Path]) -> str:
+    """The report's Markdown table: a row per (objects, method) over its runs (``configs``: each
+    run's train config; ``finished``: the runs at their last step)."""
+    groups = defaultdict(list)  # (objects, method) -> [(seed, run)], runs with an evaluation
+    for path, train in configs.items():
+        if last_step(path) > 0:
+            groups[(train.num_objects, train.method)].append((train.seed, path))
+    lines = [
+        "| objects | method | seeds finished | under way (seed: step, success) | final success (mean, min-max) | best success (mean) | final, sampled actions |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (n, method), members in sorted(groups.items(), key=lambda item: (item[0][0] or 0, item[0][1])):
+        curves = {seed: [float(r["success_rate"]) for r in read_metrics_rows(path)] for seed, path in members}
+        steps = {seed: last_step(path) for seed, path in members}
+        done = {seed: curves[seed] for seed, path in members if path in finished}
+        running = ", ".join(f"s{seed}: {steps[seed]:,}, {c[-1]:.2f}" for seed, c in curves.items() if seed not in done) or "-"
+        finals, bests = [c[-1] for c in done.values()], [max(c) for c in done.values()]
+        sampled = [sampled_success(path) for _, path in members if path in finished]
+        final = f"{np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f})" if done else "-"
+        best = f"{np.mean(bests):.2f}" if done else "-"
+        mean_sampled = f"{np.mean(sampled):.2f}" if sampled else "-"
+        lines.append(f"| {n} | {method} | {len(done)} | {running} | {final} | {best} | {mean_sampled} |")
+    return "\n".join(lines)
+
+
+def plot(configs: dict[Path, TrainConfig], png: Path, title: str, methods=METHODS) -> None:
+    """One panel per number of objects (the paper's Figure 3 layout), one curve per method, the
+    mean over its seeds with a band from the lowest to the highest (``coil.cli.draw_curves``);
+    ``configs``: each run's train config; ``methods`` fixes each method's colour in every panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from coil.cli import draw_curves
+
+    panels = defaultdict(list)  # objects -> [(run, method)]
+    for path, train in configs.items():
+        panels[train.num_objects].append((path, train.method))
+    steps = max(train.steps for train in configs.values())  # the longest run's target
+    colors = {method: f"C{i}" for i, method in enumerate(dict.fromkeys([*methods, *METHODS]))}
+    scales = {train.object_scale for train in configs.values()}
+    size = f", objects {scales.pop():g}x" if scales != {1.0} and len(scales) == 1 else ""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), sharey=True, squeeze=False)
+    for ax, (n, members) in zip(axes[0], sorted(panels.items(), key=lambda item: item[0] or 0)):
+        draw_curves(ax, [path for path, _ in members], [method for _, method in members], colors)
+        ax.set_xlim(0, steps * 1.02)
+        ax.set_title(f"{title}, {n} objects{size}")
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
