@@ -4,11 +4,11 @@ A run pre-trained on one setting (the paper: Magnetic Blocks, 4 objects, COIL-SF
 zero-shot on four others (4 objects at scale 0.33 and 0.66, 6 at 1.0 and 0.66), then fine-tuned on
 each (``--init-from``) and compared with training from scratch for the same number of steps on
 that setting. Every run uses the pre-trained run's own config (method, networks, SAC, reward),
-changing only the setting, seed, steps and directory, and is resumable across sessions like the
-campaigns (see ``campaign.py``: config.json and metrics.csv committed, checkpoint.pt and buffer.pt
-kept in the work tree). Usage::
+changing only the setting, seed, steps and directory; the runs are the trials of a sweep
+(``coil.sweep.run_sweep``), resumable across sessions like the campaigns (see ``campaign.py``:
+config.json and metrics.csv committed, checkpoint.pt and buffer.pt kept in the work tree). Usage::
 
-    python benchmarks/generalization.py SOURCE_RUN [--steps 200000] [--seeds 1] [--minutes 150] [--report]
+    python benchmarks/generalization.py SOURCE_RUN [--steps 200000] [--seeds 1] [--minutes 150] [--jobs N | --address auto] [--report]
 
 Results: ``benchmarks/results/<name>.{json,md,png}`` and ``<name>_runs/`` (``--name``, default
 ``generalization``).
@@ -19,16 +19,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from campaign import RESULTS, last_step, run_all
+from campaign import RESULTS
 from coil.cli import draw_curves
-from coil.trainer import CHECKPOINT, CONFIG, evaluate, load_agent, make_env, read_config, read_metrics
+from coil.config import RunConfig
+from coil.sweep import last_step, run_sweep
+from coil.trainer import CHECKPOINT, evaluate, load_agent, make_env, read_config, read_metrics
 
 SETTINGS = ((4, 0.33), (4, 0.66), (6, 1.0), (6, 0.66))  # (objects, object scale), Figure 4 (a)-(d)
 STARTS = ("fine-tuned", "scratch")
@@ -36,7 +37,7 @@ STARTS = ("fine-tuned", "scratch")
 
 @dataclasses.dataclass(frozen=True)
 class Transfer:
-    """The runs of one source: a job is (objects, scale, start, seed), as ``campaign.run_all`` takes."""
+    """The runs of one source: (objects, scale, start, seed) for every setting and start."""
 
     source: Path
     name: str = "generalization"
@@ -48,24 +49,20 @@ class Transfer:
     def run_dir(self, n: int, scale: float, start: str, seed: int) -> Path:
         return self.runs / f"{n}obj-scale{scale:g}-{start}-s{seed}"
 
-    def command(self, n: int, scale: float, start: str, seed: int, steps: int, eval_every: int) -> list[str]:
-        """``coil train --resume DIR --steps N`` where the job has a checkpoint; otherwise a new run of
-        the source's config with this job's setting (written to DIR/config.json, then trained)."""
-        path = self.run_dir(n, scale, start, seed)
-        if path.joinpath(CHECKPOINT).exists():
-            return [sys.executable, "-m", "coil.cli", "train", "--resume", str(path), "--steps", str(steps), "--quiet"]
-        source = read_config(self.source)
-        train = dataclasses.replace(
-            source.train, num_objects=n, object_scale=scale, seed=seed, steps=steps, eval_every=eval_every,
-            threads=1, save_buffer=True, out=str(path), init_from=str(self.source) if start == "fine-tuned" else None,
-        )  # fmt: skip
-        path.mkdir(parents=True, exist_ok=True)
-        path.joinpath(CONFIG).write_text(json.dumps(dataclasses.replace(source, train=train).to_dict(), indent=2) + "\n")
-        start_run = "import json, sys, coil; from coil.config import RunConfig; coil.train(RunConfig.from_dict(json.load(open(sys.argv[1]))))"
-        return [sys.executable, "-c", start_run, str(path / CONFIG)]
-
-    def jobs(self, seeds: int) -> list[tuple[int, float, str, int]]:
-        return [(n, scale, start, seed) for seed in range(seeds) for n, scale in SETTINGS for start in STARTS]
+    def configs(self, seeds: int, steps: int, eval_every: int) -> dict[str, RunConfig]:
+        """Every run by name: the source's config with the run's setting, seed, steps and
+        directory, starting from the source's networks (``init_from``) when fine-tuned."""
+        source, runs = read_config(self.source), {}
+        for seed in range(seeds):
+            for n, scale in SETTINGS:
+                for start in STARTS:
+                    path = self.run_dir(n, scale, start, seed)
+                    train = dataclasses.replace(
+                        source.train, num_objects=n, object_scale=scale, seed=seed, steps=steps, eval_every=eval_every,
+                        threads=1, save_buffer=True, out=str(path.resolve()), init_from=str(self.source) if start == "fine-tuned" else None,
+                    )  # fmt: skip
+                    runs[path.name] = dataclasses.replace(source, train=train)
+        return runs
 
 
 def zero_shot(source: Path, episodes: int) -> dict[str, dict]:
@@ -129,7 +126,8 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10_000)
     parser.add_argument("--episodes", type=int, default=50, help="episodes of each zero-shot evaluation")
     parser.add_argument("--seeds", type=int, default=1)
-    parser.add_argument("--jobs", type=int, default=2, help="runs at once (at most the cores)")
+    parser.add_argument("--jobs", type=int, default=None, help="runs at once on this machine (default: one per core)")
+    parser.add_argument("--address", default=None, help="run on an existing Ray cluster (auto, or HOST:PORT), as coil sweep --address")
     parser.add_argument("--minutes", type=float, default=150.0, help="stop every run at its last checkpoint after this long")
     parser.add_argument("--report", action="store_true", help="only aggregate the existing runs")
     args = parser.parse_args()
@@ -144,7 +142,9 @@ def main() -> None:
         zero_path.parent.mkdir(parents=True, exist_ok=True)
         zero_path.write_text(json.dumps(zero, indent=2) + "\n")
     if not args.report:
-        run_all(transfer, transfer.jobs(args.seeds), args.steps, args.eval_every, args.jobs, time.time() + 60 * args.minutes)
+        runs = transfer.configs(args.seeds, args.steps, args.eval_every)
+        summary = run_sweep(runs, transfer.runs / "tune", address=args.address, cpus=args.jobs, time_budget_s=60 * args.minutes)
+        print(json.dumps(summary, indent=2))
     report(transfer, zero)
 
 
