@@ -113,7 +113,10 @@ def start_ray(address: str | None, cpus: int | None) -> None:
     import ray
 
     if address is not None:
-        ray.init(address=address)  # with the cluster's token, if it has one (docs/sweeps.md)
+        try:
+            ray.init(address=address)  # with the cluster's token (docs/sweeps.md)
+        except ConnectionError as err:  # no cluster there, or a token missing
+            raise ValueError(f"cannot join the Ray cluster at {address!r}: {err}") from None
         return
     os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(32))  # else Ray writes one to ~/.ray/auth_token
     ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, _temp_dir=str(RAY_TEMP))
@@ -160,7 +163,13 @@ def run_trials(runs: dict[str, RunConfig], storage: Path, address, cpus, time_bu
         results = tuner.fit()
     finally:
         ray.shutdown()
-    return {result.config["run"]: " ".join(f"{type(result.error).__name__}: {result.error}".split()) for result in results if result.error}
+    return {result.config["run"]: error_line(result.error) for result in results if result.error}
+
+
+def error_line(error: BaseException) -> str:
+    """A failed trial's error in one line: the run's own exception, not Ray's traceback around it."""
+    cause = getattr(error, "cause", None) or error  # a RayTaskError carries the trial's exception
+    return " ".join(f"{type(cause).__name__}: {cause}".split())
 
 
 def sampled_success(run_dir: Path) -> float:
