@@ -71,6 +71,7 @@ def test_bad_input_is_a_one_line_error_before_anything_runs(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert "invalid choice: 'coil-fwd'" in one_line_error(capsys, main(["sweep", "--method", "coil-fwd", "--out", str(out)]))
     assert "--cpus" in one_line_error(capsys, main(["sweep", "--cpus", "2", "--address", "auto", "--out", str(out)]))
+    assert "needs 3 CPUs (--threads)" in one_line_error(capsys, main(["sweep", "--cpus", "2", "--threads", "3", "--out", str(out)]))
     assert not out.exists()
     assert main(["train", "--steps", "100", *TINY, "--out", str(out / "3obj-coil-forward-s0"), "--quiet"]) == 0
     capsys.readouterr()

@@ -130,7 +130,9 @@ def run_sweep(
     Returns which runs were skipped, resumed, started, and which are still unfinished or failed
     (name: error). Bad input (a directory holding another run, ``cpus`` with ``address``) raises
     ``ValueError`` before Ray starts."""
-    if address is not None and cpus is not None:
+    if address is None:
+        check_fits(runs, cpus or os.cpu_count())
+    elif cpus is not None:
         raise ValueError("--cpus sizes a Ray instance on this machine; a cluster (--address) has its own CPUs")
     states = {name: status(config) for name, config in runs.items()}
     todo = [name for name, state in states.items() if state != "finished"]
@@ -140,14 +142,26 @@ def run_sweep(
     return {"skipped": summary["finished"], "resumed": summary["resume"], "started": summary["new"], "unfinished": unfinished, "failed": failed}
 
 
+def check_fits(runs: dict[str, RunConfig], cpus: int) -> None:
+    """Raise ``ValueError`` if a run needs more CPUs or GPUs than Ray on this machine has (Tune
+    would wait for them for ever)."""
+    import torch
+
+    for name, config in runs.items():
+        need = trial_resources(config)
+        if need["cpu"] > cpus:
+            raise ValueError(f"{name} needs {need['cpu']} CPUs (--threads), Ray on this machine has {cpus} (--cpus)")
+        if need["gpu"] > torch.cuda.device_count():
+            raise ValueError(f"{name} trains on a GPU (--sac-device cuda), this machine has none")
+
+
 def run_trials(runs: dict[str, RunConfig], storage: Path, address, cpus, time_budget_s) -> dict[str, str]:
     """Run ``runs`` as the trials of one Tune experiment; returns the failed ones' errors by name."""
     import ray
     from ray import tune
 
     start_ray(address, cpus)
-    # on Ctrl-C Tune suggests Tuner.restore; here the same sweep again resumes, with new runs too
-    logging.getLogger("ray.tune.tune").addFilter(lambda record: "Tuner.restore" not in record.getMessage())
+    logging.getLogger("ray.tune.tune").addFilter(without_restore_advice)
     try:
         trainable = tune.with_parameters(run_trial, configs={name: config.to_dict() for name, config in runs.items()})
         tuner = tune.Tuner(
@@ -164,6 +178,11 @@ def run_trials(runs: dict[str, RunConfig], storage: Path, address, cpus, time_bu
     finally:
         ray.shutdown()
     return {result.config["run"]: error_line(result.error) for result in results if result.error}
+
+
+def without_restore_advice(record: logging.LogRecord) -> bool:
+    """On Ctrl-C Tune suggests ``Tuner.restore``; a sweep resumes by running it again instead."""
+    return "Tuner.restore" not in record.getMessage()
 
 
 def error_line(error: BaseException) -> str:
