@@ -146,7 +146,9 @@ def mutations(state: dict) -> st.SearchStrategy:
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+# derandomized, so that CI replays the same 150 examples; a wider search once in a while:
+# sed 's/max_examples=150, derandomize=True/max_examples=4000/' this file, run it with --hypothesis-seed=N
+@settings(max_examples=150, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(data=st.data())
 def test_a_mutated_snapshot_is_refused_or_steps_within_the_observation_space(env_id, data):
     env, states = ENVS[env_id]

@@ -50,6 +50,7 @@ LAYOUT_COLUMNS = ("x", "y", "angle")
 LABELS = ("No-Event", "Grab-A", "Grab-B", "Connect-AB", "Connect-AB-Only", "Connect-AX", "Connect-BX")
 STATE_KEYS = ("num_objects", "object_scale", "angle_tolerance", "gap_tolerance", "min_edge_overlap", "goal", "bodies", "joints", "connected", "held")
 WALL_SLACK = 0.05  # how far a snapshot's footprint may reach into a wall (Box2D's skin lets it 0.01-0.02)
+WELD_SLACK = 1.0  # how far a snapshot's weld may be off its anchors (world units plus radians; play reaches about 0.25)
 
 # Box2D moves a body at most this far / turns it at most this much per Box2D step.
 MAX_SPEED = float(b2.maxTranslation) * FPS * SUBSTEPS
@@ -542,7 +543,7 @@ class MagneticBlocksEnv(ObjectEnv):
                 anchors = np.array([*anchor_a, *anchor_b, angle], dtype=np.float64)
             except (TypeError, ValueError):
                 raise ValueError(f"state['joints'] entries must be (body a, body b, anchor a (2,), anchor b (2,), angle), got {joint!r}") from None
-            if anchors.shape != (5,) or not np.all(np.isfinite(anchors)) or np.any(np.abs(anchors[:4]) > 2 * ARENA_HALF):
+            if anchors.shape != (5,) or not np.all(np.isfinite(anchors)) or np.any(np.abs(anchors[:4]) > 2 * ARENA_HALF) or abs(anchors[4]) > 1e6:
                 raise ValueError(f"state['joints'] anchors and angle must be finite and within the arena, got {joint!r}")
             if a == n and isinstance(b, (int, np.integer)) and 0 <= b < n:
                 grabbed.append(int(b))
@@ -550,6 +551,8 @@ class MagneticBlocksEnv(ObjectEnv):
                 compound[root(int(a))] = root(int(b))
             else:
                 raise ValueError(f"state['joints'] must weld connected blocks, or hold one block by the agent (body {n}), got {joint!r}")
+            if _weld_error(bodies[int(a)], bodies[int(b)], anchors) > WELD_SLACK:  # a weld holds its anchors together
+                raise ValueError(f"state['joints'] entry {joint!r} does not hold its bodies where state['bodies'] puts them")
         if grabbed != ([held] if held >= 0 else []):
             raise ValueError(f"state['held'] is {held} but the agent's grab joints hold {grabbed}")
         for a, b in zip(*np.nonzero(connected)):
@@ -598,3 +601,15 @@ def _point_square_distances(p, squares: np.ndarray, half: float) -> np.ndarray:
     lx = np.maximum(np.abs(c * dx + s * dy) - half, 0.0)
     ly = np.maximum(np.abs(-s * dx + c * dy) - half, 0.0)
     return np.hypot(lx, ly)
+
+
+def _weld_error(body_a: np.ndarray, body_b: np.ndarray, joint: np.ndarray) -> float:
+    """How far a weld (local anchors on a and b, reference angle) is from holding bodies a and b
+    (rows x, y, angle, ...) where they are: the distance of its two world anchors plus its angle error."""
+    def world(body, local):
+        c, s = math.cos(body[2]), math.sin(body[2])
+        return np.array([body[0] + c * local[0] - s * local[1], body[1] + s * local[0] + c * local[1]])
+
+    gap = float(np.linalg.norm(world(body_a, joint[0:2]) - world(body_b, joint[2:4])))
+    turn = (body_b[2] - body_a[2] - joint[4] + math.pi) % (2 * math.pi) - math.pi
+    return gap + abs(turn)
