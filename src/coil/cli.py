@@ -52,6 +52,19 @@ def option_name(section: str, field: str) -> str:
     return f"--{name}" if section == "train" else f"--{section}-{name}"
 
 
+def add_field_option(group, section: str, f: dataclasses.Field, **kwargs) -> None:
+    """The option of config field ``f``: its name, type, choices and metavar from the field;
+    ``kwargs`` (dest, default, help, nargs) complete it."""
+    choices = f.metadata.get("choices")
+    group.add_argument(
+        option_name(section, f.name),
+        type=_parser_for(str(f.type)),
+        metavar=None if choices else str(f.type).split("|")[0].strip().upper(),
+        choices=choices,
+        **kwargs,
+    )
+
+
 def add_config_options(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
     """An option per config field, but for the positional ENV_ID and the train fields in ``skip``."""
     for section, cls in SECTIONS.items():
@@ -60,16 +73,7 @@ def add_config_options(parser: argparse.ArgumentParser, skip: tuple[str, ...] = 
             if section == "train" and f.name in ("env_id", *skip):
                 continue
             default = f.default if f.default is not dataclasses.MISSING else None
-            choices = f.metadata.get("choices")
-            group.add_argument(
-                option_name(section, f.name),
-                dest=f"{section}.{f.name}",
-                type=_parser_for(str(f.type)),
-                default=argparse.SUPPRESS,
-                metavar=None if choices else str(f.type).split("|")[0].strip().upper(),
-                choices=choices,
-                help=f"{f.metadata['help']} (default: {default})",
-            )
+            add_field_option(group, section, f, dest=f"{section}.{f.name}", default=argparse.SUPPRESS, help=f"{f.metadata['help']} (default: {default})")
 
 
 GRID = ("method", "seed", "num_objects")
@@ -82,16 +86,7 @@ def add_grid_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("grid", "one run for every method, seed and number of objects")
     for name in GRID:
         f = fields[name]
-        group.add_argument(
-            option_name("train", name),
-            dest=f"grid_{name}",
-            nargs="+",
-            type=_parser_for(str(f.type)),
-            default=[f.default],
-            metavar=None if f.metadata["choices"] else str(f.type).split("|")[0].strip().upper(),
-            choices=f.metadata["choices"],
-            help=f"{f.metadata['help']}, one or more (default: {f.default})",
-        )
+        add_field_option(group, "train", f, dest=f"grid_{name}", nargs="+", default=[f.default], help=f"{f.metadata['help']}, one or more (default: {f.default})")
 
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
@@ -141,24 +136,10 @@ def sweep_command(args: argparse.Namespace) -> dict:
 
 
 def eval_command(args: argparse.Namespace) -> dict:
-    import torch
+    from coil.trainer import evaluate_run
 
-    from coil.trainer import evaluate, load_agent, make_env
-
-    agent, config, step = load_agent(Path(args.run_dir))
-    torch.set_num_threads(config.train.threads)
-    env = make_env(config.train, args.num_objects, args.object_scale)
-    result = evaluate(agent, env, args.episodes, deterministic=not args.stochastic)
-    return {
-        "run": str(args.run_dir),
-        "step": step,
-        "env": config.train.env_id,
-        "num_objects": args.num_objects or config.train.num_objects,
-        "object_scale": args.object_scale or config.train.object_scale,
-        "episodes": args.episodes,
-        "policy": "stochastic" if args.stochastic else "deterministic",
-        **result,
-    }
+    record = evaluate_run(Path(args.run_dir), args.episodes, not args.stochastic, args.num_objects, args.object_scale)
+    return {"run": str(args.run_dir), **record}
 
 
 def run_label(train) -> str:
