@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from coil.config import METHODS, RunConfig, TrainConfig
-from coil.trainer import CHECKPOINT, CONFIG, METRICS, evaluate, load_agent, make_env, read_config, read_metrics_rows, train
+from coil.trainer import CHECKPOINT, CONFIG, METRICS, evaluate_run, read_config, read_metrics_rows, train
 
 log = logging.getLogger(__name__)
 
@@ -195,19 +195,11 @@ def sampled_success(run_dir: Path) -> float:
     """A finished run's final success rate with actions sampled from its policy instead of taking
     its mean (``coil eval --stochastic`` on the run's evaluation episodes), cached in the run
     directory as ``eval_stochastic.json`` for the checkpoint's step, the run's last."""
-    import torch
-
     run_dir = Path(run_dir)
     cache, steps = run_dir / SAMPLED, read_config(run_dir).train.steps
     cached = json.loads(cache.read_text()) if cache.exists() else None
     if cached is None or cached["step"] != steps:
-        agent, config, step = load_agent(run_dir)
-        torch.set_num_threads(config.train.threads)
-        result = evaluate(agent, make_env(config.train), config.train.eval_episodes, deterministic=False)
-        cached = {
-            "run": run_dir.name, "step": step, "env": config.train.env_id, "num_objects": config.train.num_objects,
-            "object_scale": config.train.object_scale, "episodes": config.train.eval_episodes, "policy": "stochastic", **result,
-        }  # fmt: skip
+        cached = {"run": run_dir.name, **evaluate_run(run_dir, deterministic=False)}
         cache.write_text(json.dumps(cached, indent=2) + "\n")
     return cached["success_rate"]
 

@@ -301,6 +301,24 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     return agent, config, int(state["step"])
 
 
+def evaluate_run(run_dir: Path, episodes: int | None = None, deterministic: bool = True, num_objects: int | None = None, object_scale: float | None = None) -> dict:
+    """A run directory's checkpoint evaluated (:func:`evaluate`; ``episodes`` default: the run's
+    own ``eval_episodes``), on its env or one with other objects: the record ``coil eval`` prints."""
+    agent, config, step = load_agent(Path(run_dir))
+    torch.set_num_threads(config.train.threads)
+    episodes = config.train.eval_episodes if episodes is None else episodes
+    result = evaluate(agent, make_env(config.train, num_objects, object_scale), episodes, deterministic=deterministic)
+    return {
+        "step": step,
+        "env": config.train.env_id,
+        "num_objects": num_objects or config.train.num_objects,
+        "object_scale": object_scale or config.train.object_scale,
+        "episodes": episodes,
+        "policy": "deterministic" if deterministic else "stochastic",
+        **result,
+    }
+
+
 def load_run(run_dir: Path) -> Run:
     """A run directory's whole run (networks, reward model, normaliser, step) at its checkpoint,
     for analyses; its replay buffer is not loaded (see :meth:`Run.load_buffer_state`)."""
@@ -364,7 +382,6 @@ def open_run(config: RunConfig, resume: bool) -> Run:
         raise ValueError(f"{out} holds a run with another config; resuming may change only the number of steps")
     if not (out / CHECKPOINT).exists():
         raise ValueError(f"{out} has no {CHECKPOINT} to resume from")
-    read_metrics_rows(out)
     run = Run(config)
     run.resume()
     return run
