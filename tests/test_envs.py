@@ -214,7 +214,12 @@ def test_observation_positions_are_valid_layouts(env_id):
     for a in rollout_actions(env, 20, seed=2):
         a[-1] = -1.0  # nothing held, nothing stacked
         obs, *_ = env.step(a)
-    obs2, _ = env.reset(options={"goal": tuple(obs["goal"]), "layout": env.layout_from_obs(obs)})
+    o, ag = obs["objects"].astype(np.float64), obs["agent"].astype(np.float64)
+    if "angle" in env.layout_columns:  # Magnetic Blocks: the angles from their cos and sin
+        layout = {"objects": np.column_stack([o[:, 0], o[:, 1], np.arctan2(o[:, 3], o[:, 2])]), "agent": np.array([ag[0], ag[1], np.arctan2(ag[3], ag[2])])}
+    else:  # Stacking Box: levels are not part of a layout, every box goes on the floor
+        layout = {"objects": o[:, :2], "agent": ag[:2]}
+    obs2, _ = env.reset(options={"goal": tuple(obs["goal"]), "layout": layout})
     np.testing.assert_allclose(obs2["objects"][:, :4], obs["objects"][:, :4], atol=1e-6)
     np.testing.assert_allclose(obs2["agent"][:2], obs["agent"][:2], atol=1e-6)
     np.testing.assert_array_equal(obs2["goal"], obs["goal"])

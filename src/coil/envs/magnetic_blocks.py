@@ -12,7 +12,6 @@ import math
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from coil.envs import magnet, physics, rendering, validation
 from coil.envs.base import ObjectEnv
@@ -20,8 +19,6 @@ from coil.envs.physics import b2
 
 ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
 BLOCK_HALF = 0.3  # half side of a block at object_scale 1.0
-MIN_OBJECT_SCALE = 0.25
-MAX_OBJECT_SCALE = 1.5
 BLOCK_DENSITY = 1.0
 BLOCK_DAMPING = 4.0  # floor friction on blocks: linear and angular damping, 1/s
 AGENT_RADIUS = 0.15
@@ -138,9 +135,9 @@ class MagneticBlocksEnv(ObjectEnv):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
     LABELS = LABELS  # the names of info["labels"], in the paper's order
-    arena_half = ARENA_HALF
-    layout_columns = LAYOUT_COLUMNS
-    object_columns = OBJECT_COLUMNS
+    arena_half, agent_radius = ARENA_HALF, AGENT_RADIUS
+    init_args = ("num_objects", "object_scale", "angle_tolerance", "gap_tolerance", "min_edge_overlap")
+    layout_columns, agent_columns, object_columns = LAYOUT_COLUMNS, ("x", "y", "angle"), OBJECT_COLUMNS
 
     def __init__(
         self,
@@ -151,75 +148,33 @@ class MagneticBlocksEnv(ObjectEnv):
         min_edge_overlap: float = MIN_EDGE_OVERLAP,
         render_mode: str | None = None,
     ):
-        self._check_common(num_objects, render_mode)
-        self.object_scale = validation.check_real("object_scale", object_scale, MIN_OBJECT_SCALE, MAX_OBJECT_SCALE)
-        self.half = BLOCK_HALF * self.object_scale
+        self._check_common(num_objects, object_scale, render_mode, BLOCK_HALF)
         if gap_tolerance is None:
             gap_tolerance = GAP_SKIN + GAP_PER_HALF * self.half
         self.angle_tolerance = validation.check_real("angle_tolerance", angle_tolerance, 0.0, math.pi / 4)
         self.gap_tolerance = validation.check_real("gap_tolerance", gap_tolerance, 0.0, self.half)
         self.min_edge_overlap = validation.check_real("min_edge_overlap", min_edge_overlap, 0.0, 1.0)
 
-        n = self.num_objects
-        lim = np.float32(ARENA_HALF)
-        v, w = MAX_SPEED, MAX_ANGULAR_SPEED
-        obj_low = np.array([-lim, -lim, -1, -1, -v, -v, -w, 0, 0], dtype=np.float32)
-        obj_high = np.array([lim, lim, 1, 1, v, v, w, 1, n - 1], dtype=np.float32)
-        self.observation_space = spaces.Dict(
-            {
-                "objects": spaces.Box(np.tile(obj_low, (n, 1)), np.tile(obj_high, (n, 1)), dtype=np.float32),
-                "agent": spaces.Box(
-                    np.array([-lim, -lim, -1, -1, -v, -v, -w, 0], dtype=np.float32),
-                    np.array([lim, lim, 1, 1, v, v, w, 1], dtype=np.float32),
-                    dtype=np.float32,
-                ),
-                "goal": spaces.MultiDiscrete([n, n]),
-            }
-        )
-        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
-
-    def _init_kwargs(self):
-        return {
-            "num_objects": self.num_objects,
-            "object_scale": self.object_scale,
-            "angle_tolerance": self.angle_tolerance,
-            "gap_tolerance": self.gap_tolerance,
-            "min_edge_overlap": self.min_edge_overlap,
-            "render_mode": self.render_mode,
-        }
+        a, v, w, top = ARENA_HALF, MAX_SPEED, MAX_ANGULAR_SPEED, self.num_objects - 1
+        objects = ([-a, -a, -1, -1, -v, -v, -w, 0, 0], [a, a, 1, 1, v, v, w, 1, top])
+        self._make_spaces(objects, agent=([-a, -a, -1, -1, -v, -v, -w, 0], [a, a, 1, 1, v, v, w, 1]), action_dim=4)
 
     def _build_world(self) -> None:
         """A fresh world each episode, so that an episode never depends on the previous one."""
         self._world = world = physics.make_world(ARENA_HALF)
         self._blocks = []
         for _ in range(self.num_objects):
-            body = world.CreateDynamicBody(
-                position=(0.0, 0.0),
-                allowSleep=False,
-                linearDamping=BLOCK_DAMPING,
-                angularDamping=BLOCK_DAMPING,
-                bullet=True,  # continuous collision: a block pushed fast stops at another's face
-            )
+            # bullet: continuous collision, so a block pushed fast stops at another's face
+            body = world.CreateDynamicBody(position=(0.0, 0.0), allowSleep=False, bullet=True, linearDamping=BLOCK_DAMPING, angularDamping=BLOCK_DAMPING)
+            mask = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT | physics.CATEGORY_AGENT
             body.CreatePolygonFixture(
-                box=(self.half, self.half),
-                density=BLOCK_DENSITY,
-                friction=FRICTION,
-                categoryBits=physics.CATEGORY_OBJECT,
-                maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT | physics.CATEGORY_AGENT,
+                box=(self.half, self.half), density=BLOCK_DENSITY, friction=FRICTION, categoryBits=physics.CATEGORY_OBJECT, maskBits=mask
             )
             self._blocks.append(body)
-        self._agent = world.CreateDynamicBody(
-            position=(0.0, 0.0),
-            allowSleep=False,
-            linearDamping=AGENT_LINEAR_DAMPING,
-            angularDamping=AGENT_ANGULAR_DAMPING,
-        )
+        self._agent = world.CreateDynamicBody(position=(0.0, 0.0), allowSleep=False, linearDamping=AGENT_LINEAR_DAMPING, angularDamping=AGENT_ANGULAR_DAMPING)
+        mask = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT
         self._agent.CreateCircleFixture(
-            radius=AGENT_RADIUS,
-            density=AGENT_DENSITY,
-            friction=FRICTION,
-            categoryBits=physics.CATEGORY_AGENT,
-            maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
+            radius=AGENT_RADIUS, density=AGENT_DENSITY, friction=FRICTION, categoryBits=physics.CATEGORY_AGENT, maskBits=mask
         )
         self._bodies = self._blocks + [self._agent]  # every dynamic body, in creation order
         n = self.num_objects
@@ -256,14 +211,8 @@ class MagneticBlocksEnv(ObjectEnv):
             mid = (body_a.worldCenter + body_b.worldCenter) * 0.5
             local_a, local_b = body_a.GetLocalPoint(mid), body_b.GetLocalPoint(mid)
             reference_angle = body_b.angle - body_a.angle
-        return self._world.CreateWeldJoint(
-            bodyA=body_a,
-            bodyB=body_b,
-            localAnchorA=tuple(local_a),
-            localAnchorB=tuple(local_b),
-            referenceAngle=float(reference_angle),
-            collideConnected=False,
-        )
+        anchors = {"localAnchorA": tuple(local_a), "localAnchorB": tuple(local_b), "referenceAngle": float(reference_angle)}
+        return self._world.CreateWeldJoint(bodyA=body_a, bodyB=body_b, collideConnected=False, **anchors)
 
     def _grab(self) -> None:
         """Weld the block nearest to the agent's rim, if it is within reach."""
@@ -287,17 +236,6 @@ class MagneticBlocksEnv(ObjectEnv):
         self._held = -1
         self._events_changed()
 
-    def _compound(self, i: int) -> set[int]:
-        """The blocks rigidly joined to block i by magnet welds (i included)."""
-        seen, todo = {i}, [i]
-        while todo:
-            k = todo.pop()
-            for m in np.flatnonzero(self._connected[k]):
-                if int(m) not in seen:
-                    seen.add(int(m))
-                    todo.append(int(m))
-        return seen
-
     def _magnetise(self) -> None:
         """Connect every new qualifying pair: snap one side flush, then weld (outside Box2D's step)."""
         found = magnet.find_connections(self._pose[:, :4], self.angle_tolerance, self.gap_tolerance, self.min_edge_overlap)
@@ -305,7 +243,7 @@ class MagneticBlocksEnv(ObjectEnv):
             return
         new = [(i, j, pose) for (i, j), pose in zip(found.pairs.tolist(), found.poses) if not self._connected[i, j]]
         for i, j, pose in new:
-            comp_i, comp_j = self._compound(i), self._compound(j)
+            comp_i, comp_j = _joined(self._connected, i), _joined(self._connected, j)  # the compounds welded rigid
             if j not in comp_i:
                 self._snap(i, j, pose, comp_i, comp_j)
                 self._welds[(i, j)] = self._weld(self._blocks[i], self._blocks[j])
@@ -353,9 +291,11 @@ class MagneticBlocksEnv(ObjectEnv):
             self._world.Step(DT / SUBSTEPS, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS)
         self._read_bodies()
         self._magnetise()
-        obs = self._observation()
-        success = bool(self._connected[self._goal_a, self._goal_b])
-        return obs, float(success), False, False, self._info(success)
+        success = self._is_success()
+        return self._observation(), float(success), False, False, self._info(success)
+
+    def _is_success(self) -> bool:
+        return bool(self._connected[self._goal_a, self._goal_b])
 
     def _observation(self) -> dict[str, np.ndarray]:
         held, cos, sin, degree = self._held, math.cos, math.sin, self._degree
@@ -385,51 +325,19 @@ class MagneticBlocksEnv(ObjectEnv):
     def _info(self, success: bool) -> dict[str, Any]:
         return {"is_success": success, "connected": self._connected.copy(), "held": self._held, "labels": dict(self._labels)}
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS, ("x", "y", "angle"))
-        rng = self.np_random
-        if goal is None:
-            goal = self._draw_goal(rng)
-        objects = layout.get("objects") if layout else None
-        agent_layout = layout.get("agent") if layout else None
-        if objects is None:
-            objects = self._random_layout(rng)
-        else:
-            self._check_layout(objects)
-        if agent_layout is None:
-            agent_layout = self._random_agent(rng, objects)
-        else:
-            self._check_agent(agent_layout, objects)
-        if agent_layout.shape == (2,):
-            agent_layout = np.array([*agent_layout, 0.0])
-
-        self._build_world()
-        self._set_goal(goal)
+    def _place(self, objects: np.ndarray, agent: np.ndarray) -> None:
         for body, (x, y, a) in zip(self._blocks, objects):
             body.transform = ((float(x), float(y)), float(a))
-        self._agent.transform = ((float(agent_layout[0]), float(agent_layout[1])), float(agent_layout[2]))
+        self._agent.transform = ((float(agent[0]), float(agent[1])), float(agent[2]) if len(agent) == 3 else 0.0)
         physics.after_teleport(self._world)
         self._read_bodies()
         self._events_changed()
-        if self.render_mode == "human":
-            self.render()
-        return self._observation(), self._info(False)
 
     def _random_layout(self, rng: np.random.Generator) -> np.ndarray:
-        # circumscribed circles apart by a margin: no two blocks touch, whatever their angles
-        lim = ARENA_HALF - self.half * math.sqrt(2) - LAYOUT_MARGIN
-        min_dist = 2 * self.half * math.sqrt(2) + LAYOUT_MARGIN
-        for _ in range(100):
-            xy = []
-            for _ in range(2000):
-                p = rng.uniform(-lim, lim, size=2)
-                if all(math.hypot(p[0] - q[0], p[1] - q[1]) >= min_dist for q in xy):
-                    xy.append(p)
-                    if len(xy) == self.num_objects:
-                        angles = rng.uniform(-math.pi, math.pi, size=(self.num_objects, 1))
-                        return np.hstack([np.array(xy), angles])
-        raise RuntimeError("could not place the blocks without overlap; lower object_scale")
+        """Blocks at random angles, their circumscribed circles apart by a margin: no two touch."""
+        lim, gap = ARENA_HALF - self.half * math.sqrt(2) - LAYOUT_MARGIN, 2 * self.half * math.sqrt(2) + LAYOUT_MARGIN
+        xy = self._scatter(rng, lim, gap, math.hypot, "blocks")
+        return np.hstack([xy, rng.uniform(-math.pi, math.pi, size=(self.num_objects, 1))])
 
     def _random_agent(self, rng: np.random.Generator, objects: np.ndarray) -> np.ndarray:
         lim = ARENA_HALF - AGENT_RADIUS - LAYOUT_MARGIN
@@ -452,23 +360,16 @@ class MagneticBlocksEnv(ObjectEnv):
                     raise ValueError(f"layout 'objects': blocks {j} and {i} overlap")
 
     def _check_agent(self, agent: np.ndarray, objects: np.ndarray) -> None:
-        if np.any(np.abs(agent[:2]) > ARENA_HALF - AGENT_RADIUS):
-            raise ValueError(f"layout 'agent' must lie within +-{ARENA_HALF - AGENT_RADIUS} world units")
+        super()._check_agent(agent, objects)
         inside = np.flatnonzero(_point_square_distances(agent[:2], objects, self.half) < AGENT_RADIUS - 1e-6)
         if inside.size:
             raise ValueError(f"layout 'agent' overlaps block {inside[0]}")
-
-    def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The ``reset`` layout that puts blocks and agent where ``obs`` shows them."""
-        o, ag = obs["objects"].astype(np.float64), obs["agent"].astype(np.float64)
-        angles = np.arctan2(o[:, 3], o[:, 2])
-        return {"objects": np.column_stack([o[:, 0], o[:, 1], angles]), "agent": np.array([ag[0], ag[1], math.atan2(ag[3], ag[2])])}
 
     def get_state(self) -> dict[str, Any]:
         """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
         if self._world is None:
             raise RuntimeError("call reset() before get_state()")
-        bodies = self._blocks + [self._agent]
+        bodies = self._bodies
         joints = []
         # in creation order (pybox2d lists Box2D's newest-first list reversed), so that a restored
         # world, creating them in this order, solves them in the same order
@@ -476,7 +377,7 @@ class MagneticBlocksEnv(ObjectEnv):
             a, b = bodies.index(joint.bodyA), bodies.index(joint.bodyB)
             joints.append((a, b, tuple(joint.GetLocalAnchorA()), tuple(joint.GetLocalAnchorB()), joint.GetReferenceAngle()))
         return {
-            **{k: v for k, v in self._init_kwargs().items() if k != "render_mode"},
+            **self._arguments(),
             "goal": self._goal.copy(),
             "bodies": np.array([(*b.position, b.angle, *b.linearVelocity, b.angularVelocity) for b in bodies]),
             "joints": joints,
@@ -491,7 +392,7 @@ class MagneticBlocksEnv(ObjectEnv):
         self._check_state(state)
         self._build_world()
         self._set_goal(state["goal"])
-        bodies = self._blocks + [self._agent]
+        bodies = self._bodies
         for body, (x, y, a, vx, vy, w) in zip(bodies, np.asarray(state["bodies"], dtype=np.float64)):
             body.transform = ((float(x), float(y)), float(a))
             body.linearVelocity = (float(vx), float(vy))
@@ -512,8 +413,7 @@ class MagneticBlocksEnv(ObjectEnv):
     def _check_state(self, state: dict[str, Any]) -> None:
         """Every field of a snapshot checked: shapes, ranges, finiteness, and consistency (the
         connections symmetric and held together by welds, the held block the one the grab joint holds)."""
-        validation.check_state_keys(state, STATE_KEYS)
-        self._check_same_configuration(state)
+        self._check_snapshot(state, STATE_KEYS)
         n = self.num_objects
         validation.state_goal(state, n)
         held = validation.state_index(state, "held", n)
@@ -530,13 +430,7 @@ class MagneticBlocksEnv(ObjectEnv):
         joints = state["joints"]
         if not isinstance(joints, (list, tuple)):
             raise ValueError(f"state['joints'] must be a list of (body a, body b, anchor a, anchor b, angle), got {joints!r}")
-        compound, grabbed = list(range(n)), []  # union-find over the welds
-
-        def root(k: int) -> int:
-            while compound[k] != k:
-                k = compound[k]
-            return k
-
+        welded, grabbed = np.zeros((n, n), dtype=bool), []
         for joint in joints:
             try:
                 a, b, anchor_a, anchor_b, angle = joint
@@ -548,7 +442,7 @@ class MagneticBlocksEnv(ObjectEnv):
             if a == n and isinstance(b, (int, np.integer)) and 0 <= b < n:
                 grabbed.append(int(b))
             elif isinstance(a, (int, np.integer)) and isinstance(b, (int, np.integer)) and 0 <= a < n and 0 <= b < n and a != b and connected[a, b]:
-                compound[root(int(a))] = root(int(b))
+                welded[a, b] = welded[b, a] = True
             else:
                 raise ValueError(f"state['joints'] must weld connected blocks, or hold one block by the agent (body {n}), got {joint!r}")
             if _weld_error(bodies[int(a)], bodies[int(b)], anchors) > WELD_SLACK:  # a weld holds its anchors together
@@ -556,7 +450,7 @@ class MagneticBlocksEnv(ObjectEnv):
         if grabbed != ([held] if held >= 0 else []):
             raise ValueError(f"state['held'] is {held} but the agent's grab joints hold {grabbed}")
         for a, b in zip(*np.nonzero(connected)):
-            if root(int(a)) != root(int(b)):
+            if b not in _joined(welded, a):
                 raise ValueError(f"state['connected'] joins blocks {a} and {b}, but no welds hold them together")
 
     def intervene(self, state: dict[str, Any], index: int, row) -> dict[str, Any]:
@@ -592,6 +486,17 @@ class MagneticBlocksEnv(ObjectEnv):
 def _square_reach(angle: float, half: float) -> float:
     """Half the extent of a square turned by ``angle`` along x (and along y)."""
     return half * (abs(math.cos(angle)) + abs(math.sin(angle)))
+
+
+def _joined(adjacency: np.ndarray, i: int) -> set[int]:
+    """Everything joined to i through the bool (N, N) ``adjacency``, i included."""
+    seen, todo = {i}, [i]
+    while todo:
+        for m in np.flatnonzero(adjacency[todo.pop()]).tolist():
+            if m not in seen:
+                seen.add(m)
+                todo.append(m)
+    return seen
 
 
 def _point_square_distances(p, squares: np.ndarray, half: float) -> np.ndarray:

@@ -34,10 +34,8 @@ def stacking_pilot(obs: dict[str, np.ndarray]) -> np.ndarray:
     xy, z, held = objects[:, :2], objects[:, 2], np.flatnonzero(objects[:, 5] > 0.5)
     max_step = stacking_box.MAX_SPEED * stacking_box.DT
     a_on_b = z[a] == z[b] + 1 and np.allclose(xy[a], xy[b], atol=1e-4)
-    if a_on_b:
-        return np.array([0.0, 0.0, -1.0])
-    if held.size and held[0] != a:
-        return np.array([0.0, 0.0, -1.0])  # drop whatever else is held
+    if a_on_b or (held.size and held[0] != a):
+        return np.array([0.0, 0.0, -1.0])  # done, or drop whatever else is held
     if not held.size:
         to_a = xy[a] - agent[:2]
         over_a = bool(np.max(np.abs(to_a)) < 0.5 * max_step)
@@ -48,6 +46,7 @@ def stacking_pilot(obs: dict[str, np.ndarray]) -> np.ndarray:
 KP_TURN, KD_TURN = 8.0, 1.5
 # position gains in action units, for the reference force of 2.5: stronger agents need less
 KP_MOVE, KD_MOVE = 3.0, 1.5
+GAIN = 2.5 / magnetic_blocks.MAX_FORCE
 
 
 def _quarter_turn(angle: float) -> float:
@@ -97,8 +96,7 @@ def magnetic_pilot(obs: dict[str, np.ndarray], half: float = magnetic_blocks.BLO
         rim = np.linalg.norm(pos - ca) - to_rim - radius
         behind = np.dot(pos - ca, away) > 0.8 * np.linalg.norm(pos - ca)  # within ~35 degrees
         grab = 1.0 if behind and rim < magnetic_blocks.GRAB_REACH else -1.0
-        gain = 2.5 / magnetic_blocks.MAX_FORCE
-        return np.array([*_pd(error, vel, KP_MOVE * gain, KD_MOVE * gain), -0.3 * omega, grab])
+        return np.array([*_pd(error, vel, KP_MOVE * GAIN, KD_MOVE * GAIN), -0.3 * omega, grab])
 
     # holding A: turn it parallel to B, then bring its centre to a block's width from B's face.
     # Pushing a held block from behind is unstable (it swings round to trail the agent), so the
@@ -107,9 +105,7 @@ def magnetic_pilot(obs: dict[str, np.ndarray], half: float = magnetic_blocks.BLO
     torque = float(np.clip(KP_TURN * turn - KD_TURN * omega, -1.0, 1.0))
     stand_off = 0.0 if abs(turn) < math.radians(4.0) else 0.4
     target_a = cb + normal * (2 * half + 0.01 + stand_off)
-    error = target_a - ca
-    gain = 2.5 / magnetic_blocks.MAX_FORCE
-    force = _pd(error, vel, KP_MOVE * gain, KD_MOVE * gain) * (1.0 if abs(turn) < math.radians(15.0) else 0.4)
+    force = _pd(target_a - ca, vel, KP_MOVE * GAIN, KD_MOVE * GAIN) * (1.0 if abs(turn) < math.radians(15.0) else 0.4)
     return np.array([*force, torque, 1.0])
 
 

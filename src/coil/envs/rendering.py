@@ -20,9 +20,7 @@ def import_pygame():
     try:
         import pygame
     except ImportError as err:
-        raise DependencyNotInstalled(
-            'rendering needs pygame-ce: pip install "coil[render]" (or pip install pygame-ce)'
-        ) from err
+        raise DependencyNotInstalled('rendering needs pygame-ce: pip install "coil[render]" (or pip install pygame-ce)') from err
     return pygame
 
 
@@ -35,8 +33,7 @@ class Canvas:
         self.size = size
         self.scale = size / (2.0 * arena_half)
         self.render_mode = render_mode
-        self.window = None
-        self.clock = None
+        self.window = self.clock = None
         if render_mode == "human":
             self.pygame.init()
             self.pygame.display.init()
@@ -47,10 +44,7 @@ class Canvas:
         self.surface = self.pygame.Surface((size, size))
 
     def px(self, x: float, y: float) -> tuple[int, int]:
-        return (
-            int(round((x + self.arena_half) * self.scale)),
-            int(round((self.arena_half - y) * self.scale)),
-        )
+        return int(round((x + self.arena_half) * self.scale)), int(round((self.arena_half - y) * self.scale))
 
     def clear(self) -> None:
         self.surface.fill(BACKGROUND)
@@ -63,9 +57,7 @@ class Canvas:
             self.pygame.draw.polygon(self.surface, outline, points, width=width)
 
     def circle(self, x: float, y: float, radius: float, color, width: int = 0) -> None:
-        self.pygame.draw.circle(
-            self.surface, color, self.px(x, y), max(2, int(radius * self.scale)), width
-        )
+        self.pygame.draw.circle(self.surface, color, self.px(x, y), max(2, int(radius * self.scale)), width)
 
     def line(self, a, b, color, width: int = 2) -> None:
         self.pygame.draw.line(self.surface, color, self.px(*a), self.px(*b), width)

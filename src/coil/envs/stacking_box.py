@@ -10,7 +10,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from coil.envs import physics, rendering, validation
 from coil.envs.base import ObjectEnv
@@ -23,8 +22,6 @@ FPS = 10
 DT = 1.0 / FPS
 FLOOR_DAMPING = 4.0  # linear damping of boxes sliding on the floor, 1/s
 BOX_DENSITY = 1.0
-MAX_OBJECT_SCALE = 1.5
-MIN_OBJECT_SCALE = 0.25
 # Footprints must overlap by more than this (in x and in y) to count as overlapping: boxes resting
 # against each other sit about 0.015 apart, and a sliding one may sink a few thousandths in.
 OVERLAP_TOLERANCE = 0.02
@@ -130,35 +127,15 @@ class StackingBoxEnv(ObjectEnv):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
     LABELS = LABELS  # the names of info["labels"]
-    arena_half = ARENA_HALF
-    layout_columns = LAYOUT_COLUMNS
-    object_columns = OBJECT_COLUMNS
+    arena_half, agent_radius = ARENA_HALF, AGENT_RADIUS
+    init_args = ("num_objects", "object_scale")
+    layout_columns, object_columns = LAYOUT_COLUMNS, OBJECT_COLUMNS
 
     def __init__(self, num_objects: int = 4, object_scale: float = 1.0, render_mode: str | None = None):
-        self._check_common(num_objects, render_mode)
-        n = self.num_objects
-        self.object_scale = validation.check_real("object_scale", object_scale, MIN_OBJECT_SCALE, MAX_OBJECT_SCALE)
-        self.half = BOX_HALF * self.object_scale
-
+        self._check_common(num_objects, object_scale, render_mode, BOX_HALF)
         # Nothing moves faster than the cursor's diagonal speed: collisions are inelastic.
-        vmax = 2.0 * MAX_SPEED
-        obj_low = np.array([-ARENA_HALF, -ARENA_HALF, 0, -vmax, -vmax, 0], dtype=np.float32)
-        obj_high = np.array([ARENA_HALF, ARENA_HALF, n - 1, vmax, vmax, 1], dtype=np.float32)
-        self.observation_space = spaces.Dict(
-            {
-                "objects": spaces.Box(np.tile(obj_low, (n, 1)), np.tile(obj_high, (n, 1)), dtype=np.float32),
-                "agent": spaces.Box(
-                    np.array([-ARENA_HALF, -ARENA_HALF, 0], dtype=np.float32),
-                    np.array([ARENA_HALF, ARENA_HALF, 1], dtype=np.float32),
-                    dtype=np.float32,
-                ),
-                "goal": spaces.MultiDiscrete([n, n]),
-            }
-        )
-        self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
-
-    def _init_kwargs(self):
-        return {"num_objects": self.num_objects, "object_scale": self.object_scale, "render_mode": self.render_mode}
+        a, v, top = ARENA_HALF, 2.0 * MAX_SPEED, self.num_objects - 1
+        self._make_spaces(objects=([-a, -a, 0, -v, -v, 0], [a, a, top, v, v, 1]), agent=([-a, -a, 0], [a, a, 1]), action_dim=3)
 
     def _build_world(self) -> None:
         """A fresh world each episode, so that an episode never depends on the previous one."""
@@ -167,28 +144,14 @@ class StackingBoxEnv(ObjectEnv):
         for _ in range(self.num_objects):
             # bullet: continuous collision between boxes, so a box thrown at 0.3 units per step
             # stops at the other's face instead of sinking into it for a step
-            body = world.CreateDynamicBody(
-                position=(0.0, 0.0),
-                fixedRotation=True,
-                allowSleep=False,
-                linearDamping=FLOOR_DAMPING,
-                bullet=True,
-            )
+            body = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False, linearDamping=FLOOR_DAMPING, bullet=True)
+            mask = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT
             body.CreatePolygonFixture(
-                box=(self.half, self.half),
-                density=BOX_DENSITY,
-                friction=0.3,
-                categoryBits=physics.CATEGORY_OBJECT,
-                maskBits=physics.CATEGORY_WALL | physics.CATEGORY_OBJECT,
+                box=(self.half, self.half), density=BOX_DENSITY, friction=0.3, categoryBits=physics.CATEGORY_OBJECT, maskBits=mask
             )
             self._boxes.append(body)
         self._agent = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
-        self._agent.CreateCircleFixture(
-            radius=AGENT_RADIUS,
-            density=1.0,
-            categoryBits=physics.CATEGORY_AGENT,
-            maskBits=physics.CATEGORY_WALL,
-        )
+        self._agent.CreateCircleFixture(radius=AGENT_RADIUS, density=1.0, categoryBits=physics.CATEGORY_AGENT, maskBits=physics.CATEGORY_WALL)
         n = self.num_objects
         # One row per box, the observation's columns in float64. Floor boxes are read back from
         # Box2D after every step; for lifted boxes (held or stacked) these rows are the truth.
@@ -258,25 +221,18 @@ class StackingBoxEnv(ObjectEnv):
     def _release(self, vx: float, vy: float) -> None:
         i, self._held = self._held, -1
         self._touching = frozenset()
-        s = self._support[i]
-        body = self._boxes[i]
-        if s >= 0:
-            self._xy[i] = self._xy[s]
-            self._restack()
-            return
-        body.active = True
-        body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
-        body.linearVelocity = (vx, vy)
+        if self._support[i] >= 0:  # back on the box it rested on
+            self._xy[i] = self._xy[self._support[i]]
+        else:  # on the floor, with the cursor's velocity
+            body = self._boxes[i]
+            body.active = True
+            body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
+            body.linearVelocity = (vx, vy)
         self._restack()
 
     def _grab(self) -> None:
-        ax, ay = self._agent_xy
-        h = self.half
-        under = [
-            i
-            for i in range(self.num_objects)
-            if abs(self._xy[i, 0] - ax) <= h and abs(self._xy[i, 1] - ay) <= h
-        ]
+        ax, ay, h = self._agent_xy[0], self._agent_xy[1], self.half
+        under = [i for i in range(self.num_objects) if abs(self._xy[i, 0] - ax) <= h and abs(self._xy[i, 1] - ay) <= h]
         if not under:
             return
         z = self.levels()
@@ -392,46 +348,15 @@ class StackingBoxEnv(ObjectEnv):
         labels = self._labels(success, placed)
         return {"is_success": success, "support": self._support.copy(), "held": self._held, "labels": labels}
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        goal, layout = validation.check_reset_options(options, self.num_objects, LAYOUT_COLUMNS)
-        rng = self.np_random
-        if goal is None:
-            goal = self._draw_goal(rng)
-        objects = layout.get("objects") if layout else None
-        agent = layout.get("agent") if layout else None
-        if objects is None:
-            objects = self._random_layout(rng)
-        else:
-            self._check_layout(objects)
-        if agent is None:
-            lim = ARENA_HALF - AGENT_RADIUS
-            agent = rng.uniform(-lim, lim, size=2)
-        elif np.any(np.abs(agent) > ARENA_HALF - AGENT_RADIUS):
-            raise ValueError(f"layout 'agent' must lie within +-{ARENA_HALF - AGENT_RADIUS} world units")
-
-        self._build_world()
-        self._set_goal(goal)
+    def _place(self, objects: np.ndarray, agent: np.ndarray) -> None:
         self._xy[:] = objects
         self._agent_xy = (float(agent[0]), float(agent[1]))
         self._sync_bodies()
-        obs = self._observation()
-        if self.render_mode == "human":
-            self.render()
-        return obs, self._info(self._is_success())
 
     def _random_layout(self, rng: np.random.Generator) -> np.ndarray:
-        lim = ARENA_HALF - self.half - LAYOUT_MARGIN
-        min_gap = 2.0 * self.half + LAYOUT_MARGIN
-        for _ in range(100):
-            xy = []
-            for _ in range(2000):
-                p = rng.uniform(-lim, lim, size=2)
-                if all(max(abs(p[0] - q[0]), abs(p[1] - q[1])) >= min_gap for q in xy):
-                    xy.append(p)
-                    if len(xy) == self.num_objects:
-                        return np.array(xy)
-        raise RuntimeError("could not place the boxes without overlap; lower object_scale")
+        """Boxes on the floor, their footprints apart by a margin."""
+        gap, lim = 2.0 * self.half + LAYOUT_MARGIN, ARENA_HALF - self.half - LAYOUT_MARGIN
+        return self._scatter(rng, lim, gap, lambda dx, dy: max(abs(dx), abs(dy)), "boxes")
 
     def _check_layout(self, objects: np.ndarray) -> None:
         lim = ARENA_HALF - self.half
@@ -446,19 +371,13 @@ class StackingBoxEnv(ObjectEnv):
                         f"the box side {side:.3f} in both x and y)"
                     )
 
-    def layout_from_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The ``reset`` layout that puts the boxes and the cursor where ``obs`` shows them
-        (levels are not part of a layout: every box goes on the floor)."""
-        return {"objects": obs["objects"][:, :2].astype(np.float64), "agent": obs["agent"][:2].astype(np.float64)}
-
     def get_state(self) -> dict[str, Any]:
         """A snapshot of everything that decides the future: restore it with :meth:`set_state`."""
         if self._world is None:
             raise RuntimeError("call reset() before get_state()")
         self._read_floor_boxes()  # exact Box2D values, not the float32 observation
         return {
-            "num_objects": self.num_objects,
-            "object_scale": self.object_scale,
+            **self._arguments(),
             "goal": self._goal.copy(),
             "xy": self._xy.copy(),
             "vel": self._vel.copy(),
@@ -490,8 +409,7 @@ class StackingBoxEnv(ObjectEnv):
 
     def _check_state(self, state: dict[str, Any]) -> dict[str, Any]:
         """Every field of a snapshot checked (shape, range, finiteness, consistency), as plain values."""
-        validation.check_state_keys(state, STATE_KEYS)
-        self._check_same_configuration(state)
+        self._check_snapshot(state, STATE_KEYS)
         n, v = self.num_objects, 2.0 * MAX_SPEED
         out = {"goal": validation.state_goal(state, n), "held": validation.state_index(state, "held", n)}
         out["xy"] = validation.state_array(state, "xy", (n, 2), ARENA_HALF - self.half + WALL_SLACK)
