@@ -26,8 +26,8 @@ import numpy as np
 import torch
 
 from campaign import RESULTS
-from coil.cli import draw_curves
 from coil.config import RunConfig
+from coil.plots import draw_curves, run_curves
 from coil.sweep import last_step, run_sweep
 from coil.trainer import CHECKPOINT, evaluate, load_agent, make_env, read_config, read_metrics
 
@@ -103,7 +103,7 @@ def report(transfer: Transfer, zero: dict) -> None:
             cells[start] = f"{np.mean(finals):.2f} ({np.mean(bests):.2f})" if curves else "-"
             steps += [f"{int(c[-1]['step']):,}" for c in curves]
             if dirs:
-                draw_curves(ax, dirs)
+                draw_curves(ax, run_curves(dirs))
         shot = zero["settings"][f"{n}obj-scale{scale:g}"]["success_rate"]
         ax.axhline(shot, color="gray", linestyle="--", label=f"zero-shot {shot:.2f}")
         ax.legend(fontsize=7)

@@ -16,7 +16,7 @@ import argparse
 import shutil
 from pathlib import Path
 
-from coil.cli import plot_runs
+from coil.plots import plot_runs
 
 RESULTS = Path(__file__).parent / "results"
 PROBES = [  # (record, label in the figure); each a single seed

@@ -23,7 +23,6 @@ from coil.config import SECTIONS, RunConfig, TrainConfig
 from coil.envs.pilots import PILOTS, pilot_for
 
 
-
 def _parser_for(annotation: str):
     """An argparse type for a field annotated e.g. 'int', 'float | None', 'bool'."""
     optional = "None" in annotation
@@ -56,13 +55,8 @@ def add_field_option(group, section: str, f: dataclasses.Field, **kwargs) -> Non
     """The option of config field ``f``: its name, type, choices and metavar from the field;
     ``kwargs`` (dest, default, help, nargs) complete it."""
     choices = f.metadata.get("choices")
-    group.add_argument(
-        option_name(section, f.name),
-        type=_parser_for(str(f.type)),
-        metavar=None if choices else str(f.type).split("|")[0].strip().upper(),
-        choices=choices,
-        **kwargs,
-    )
+    metavar = None if choices else str(f.type).split("|")[0].strip().upper()
+    group.add_argument(option_name(section, f.name), type=_parser_for(str(f.type)), metavar=metavar, choices=choices, **kwargs)
 
 
 def add_config_options(parser: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
@@ -101,8 +95,8 @@ def config_from_args(args: argparse.Namespace) -> RunConfig:
     return RunConfig(**{section: cls(**given[section]) for section, cls in SECTIONS.items()})
 
 
-
 def train_command(args: argparse.Namespace) -> dict:
+    from coil.plots import plot_runs
     from coil.trainer import read_config, train
 
     if args.resume:
@@ -115,9 +109,7 @@ def train_command(args: argparse.Namespace) -> dict:
     else:
         config = config_from_args(args)
     result = train(config, resume=bool(args.resume), progress=not args.quiet)
-    png = Path(config.train.out) / "success.png"
-    plot_runs([Path(config.train.out)], png)
-    return {**result, "plot": str(png)}
+    return {**result, "plot": str(plot_runs([Path(config.train.out)], Path(config.train.out) / "success.png"))}
 
 
 def sweep_command(args: argparse.Namespace) -> dict:
@@ -142,57 +134,9 @@ def eval_command(args: argparse.Namespace) -> dict:
     return {"run": str(args.run_dir), **record}
 
 
-def run_label(train) -> str:
-    """How a run is named in plots: method, env, objects (and size, fine-tuning when not default)."""
-    scale = f", scale {train.object_scale:g}" if train.object_scale != 1.0 else ""
-    tuned = ", fine-tuned" if train.init_from is not None else ""
-    return f"{train.method} ({train.env_id.split('/')[-1]}, {train.num_objects} objects{scale}{tuned})"
-
-
-def draw_curves(ax, run_dirs: list[Path], labels: list[str] | None = None, colors: dict[str, str] | None = None) -> None:
-    """Success rate against steps on ``ax``: per label (``labels``, one per run, or else
-    :func:`run_label`), the mean over its runs (seeds) and a band from the lowest to the highest;
-    ``colors`` fixes a label's colour (so that several panels agree)."""
-    from coil.trainer import read_config, read_metrics
-
-    curves = defaultdict(list)
-    for i, run_dir in enumerate(run_dirs):
-        label = labels[i] if labels is not None else run_label(read_config(run_dir).train)
-        rows = read_metrics(run_dir)
-        if rows:
-            curves[label].append(([r["step"] for r in rows], [r["success_rate"] for r in rows]))
-    for label, runs in sorted(curves.items()):
-        length = min(len(steps) for steps, _ in runs)
-        steps = np.array(runs[0][0][:length])
-        values = np.array([v[:length] for _, v in runs])  # (seeds, evals)
-        color = (colors or {}).get(label)
-        line = ax.plot(steps, values.mean(0), color=color, label=f"{label}, {len(runs)} seed{'s' * (len(runs) > 1)}")[0]
-        if len(runs) > 1:
-            ax.fill_between(steps, values.min(0), values.max(0), color=line.get_color(), alpha=0.2)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("evaluation success rate")
-    ax.set_ylim(-0.02, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-
-
-def plot_runs(run_dirs: list[Path], png: Path, labels: list[str] | None = None) -> Path:
-    """Success curves of runs (see :func:`draw_curves`) to a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 4))
-    draw_curves(ax, run_dirs, labels)
-    fig.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
-    return png
-
-
 def plot_command(args: argparse.Namespace) -> dict:
+    from coil.plots import plot_runs
+
     runs = [Path(r) for r in args.runs]
     png = Path(args.out) if args.out else (runs[0] / "success.png" if len(runs) == 1 else Path("success.png"))
     return {"plot": str(plot_runs(runs, png)), "runs": [str(r) for r in runs]}
@@ -211,7 +155,7 @@ def demo(args: argparse.Namespace) -> dict:
     render_mode = "rgb_array" if args.frames else None
     env = gym.make(args.env, num_objects=args.num_objects, render_mode=render_mode)
     pilot = pilot_for(env)
-    successes, first_success = 0, []
+    first_success = []  # the step of each successful episode's first success
     for episode in range(args.episodes):
         obs, info = env.reset(seed=args.seed + episode)
         frames = [env.render()] if args.frames and episode == 0 else None
@@ -223,7 +167,6 @@ def demo(args: argparse.Namespace) -> dict:
                 hit = t
             if frames is not None and (t % args.frame_every == 0 or done):
                 frames.append(env.render())
-        successes += hit is not None
         if hit is not None:
             first_success.append(hit)
         if frames is not None:
@@ -233,7 +176,7 @@ def demo(args: argparse.Namespace) -> dict:
         "env": args.env,
         "num_objects": args.num_objects,
         "episodes": args.episodes,
-        "success_rate": successes / args.episodes,
+        "success_rate": len(first_success) / args.episodes,
         "mean_steps_to_success": float(np.mean(first_success)) if first_success else None,
         "frames": args.frames,
     }

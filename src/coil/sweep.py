@@ -12,7 +12,6 @@ skips the finished runs, continues the unfinished ones from their checkpoints (a
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import logging
@@ -25,8 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from coil.analysis import write_csv
 from coil.config import METHODS, RunConfig, TrainConfig
-from coil.trainer import CHECKPOINT, CONFIG, METRICS, evaluate_run, read_config, read_metrics_rows, train
+from coil.plots import plot_sweep
+from coil.trainer import CHECKPOINT, CONFIG, METRICS, evaluate_run, read_config, read_metrics, read_metrics_rows, train
 
 log = logging.getLogger(__name__)
 
@@ -207,95 +208,61 @@ def sampled_success(run_dir: Path) -> float:
 def write_report(runs_dir: Path, stem: Path, title: str, command: str, methods=METHODS) -> str | None:
     """Aggregate every run in ``runs_dir`` into ``<stem>.csv`` (every evaluation), ``<stem>.md``
     (per number of objects and method: seeds finished, seeds under way, final, best and
-    sampled-action success) and ``<stem>.png`` (:func:`plot`; ``methods`` fixes the colours).
-    ``command`` is what produced it. Returns the table, or None if there are no runs yet."""
-    runs = sorted(p for p in Path(runs_dir).glob("*obj-*-s*") if (p / METRICS).exists())
-    configs = {path: read_config(path).train for path in runs}
-    finished = {path for path, train in configs.items() if last_step(path) >= train.steps}
-    rows = [evaluation_row(configs[path], r) for path in runs for r in read_metrics_rows(path)]
+    sampled-action success) and ``<stem>.png`` (:func:`coil.plots.plot_sweep`; ``methods`` fixes the
+    colours). ``command`` is what produced it. Returns the table, or None if there are no runs yet."""
+    paths = sorted(p for p in Path(runs_dir).glob("*obj-*-s*") if (p / METRICS).exists())
+    runs = {path: (read_config(path).train, read_metrics(path)) for path in paths}  # each metrics.csv read once
+    rows = [evaluation_row(config, r) for config, metrics in runs.values() for r in metrics]
     if not rows:
         return None
     stem = Path(stem)
-    with stem.parent.joinpath(f"{stem.name}.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    table = summary_table(configs, finished)
-    scales = {train.object_scale for train in configs.values()}
+    write_csv(rows, stem.parent / f"{stem.name}.csv")
+    table = summary_table(runs)
+    scales = {config.object_scale for config, _ in runs.values()}
     size = f", objects {scales.pop():g} times the default size" if scales != {1.0} and len(scales) == 1 else ""
-    episodes = max(train.eval_episodes for train in configs.values())
+    episodes = max(config.eval_episodes for config, _ in runs.values())
     stem.parent.joinpath(f"{stem.name}.md").write_text(
         f"{title}{size}, evaluation success rate ({episodes} episode{'s' * (episodes != 1)}, deterministic policy, random goals);\n"
         "success columns over the finished seeds (their last evaluation, their best one, and the last checkpoint evaluated\n"
         "with actions sampled from the policy); seeds still training show their latest evaluation.\n"
         f"Produced by `{command}`.\n\n{table}\n"
     )
-    plot(configs, stem.parent / f"{stem.name}.png", title, methods)
+    plot_sweep(runs, stem.parent / f"{stem.name}.png", title, methods)
     return table
 
 
-def evaluation_row(train: TrainConfig, r: dict[str, str]) -> dict:
+def evaluation_row(config: TrainConfig, r: dict[str, float]) -> dict:
     """One evaluation of a run, as the report's CSV holds it."""
     return {
-        "objects": train.num_objects,
-        "method": train.method,
-        "seed": train.seed,
-        "step": int(float(r["step"])),
-        "success_rate": float(r["success_rate"]),
-        "interaction_fraction": float(r["interaction_fraction"]),
-        "holding_a_fraction": float(r["holding_a_fraction"]) if r.get("holding_a_fraction") else "",
-        "wall_s": float(r["wall_s"]),
+        "objects": config.num_objects,
+        "method": config.method,
+        "seed": config.seed,
+        "step": int(r["step"]),
+        "success_rate": r["success_rate"],
+        "interaction_fraction": r["interaction_fraction"],
+        "holding_a_fraction": r.get("holding_a_fraction", ""),  # runs from before it was logged lack it
+        "wall_s": r["wall_s"],
     }
 
 
-def summary_table(configs: dict[Path, TrainConfig], finished: set[Path]) -> str:
-    """The report's Markdown table: a row per (objects, method) over its runs (``configs``: each
-    run's train config; ``finished``: the runs at their last step)."""
-    groups = defaultdict(list)  # (objects, method) -> [(seed, run)], runs with an evaluation
-    for path, train in configs.items():
-        if last_step(path) > 0:
-            groups[(train.num_objects, train.method)].append((train.seed, path))
+def summary_table(runs: dict[Path, tuple[TrainConfig, list[dict]]]) -> str:
+    """The report's Markdown table: a row per (objects, method) over its runs with an evaluation
+    (``runs``: each run's train config and evaluations)."""
+    groups = defaultdict(list)  # (objects, method) -> [(config, run directory, success rates, last step)]
+    for path, (config, metrics) in runs.items():
+        if metrics:
+            groups[(config.num_objects, config.method)].append((config, path, [r["success_rate"] for r in metrics], int(metrics[-1]["step"])))
     lines = [
         "| objects | method | seeds finished | under way (seed: step, success) | final success (mean, min-max) | best success (mean) | final, sampled actions |",
         "|---|---|---|---|---|---|---|",
     ]
     for (n, method), members in sorted(groups.items(), key=lambda item: (item[0][0] or 0, item[0][1])):
-        curves = {seed: [float(r["success_rate"]) for r in read_metrics_rows(path)] for seed, path in members}
-        steps = {seed: last_step(path) for seed, path in members}
-        done = {seed: curves[seed] for seed, path in members if path in finished}
-        running = ", ".join(f"s{seed}: {steps[seed]:,}, {c[-1]:.2f}" for seed, c in curves.items() if seed not in done) or "-"
-        finals, bests = [c[-1] for c in done.values()], [max(c) for c in done.values()]
-        sampled = [sampled_success(path) for _, path in members if path in finished]
+        done = [(path, curve) for config, path, curve, step in members if step >= config.steps]
+        running = ", ".join(f"s{config.seed}: {step:,}, {curve[-1]:.2f}" for config, _, curve, step in members if step < config.steps) or "-"
+        finals, bests = [c[-1] for _, c in done], [max(c) for _, c in done]
+        sampled = [sampled_success(path) for path, _ in done]
         final = f"{np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f})" if done else "-"
         best = f"{np.mean(bests):.2f}" if done else "-"
         mean_sampled = f"{np.mean(sampled):.2f}" if sampled else "-"
         lines.append(f"| {n} | {method} | {len(done)} | {running} | {final} | {best} | {mean_sampled} |")
     return "\n".join(lines)
-
-
-def plot(configs: dict[Path, TrainConfig], png: Path, title: str, methods=METHODS) -> None:
-    """One panel per number of objects (the paper's Figure 3 layout), one curve per method, the
-    mean over its seeds with a band from the lowest to the highest (``coil.cli.draw_curves``);
-    ``configs``: each run's train config; ``methods`` fixes each method's colour in every panel."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from coil.cli import draw_curves
-
-    panels = defaultdict(list)  # objects -> [(run, method)]
-    for path, train in configs.items():
-        panels[train.num_objects].append((path, train.method))
-    steps = max(train.steps for train in configs.values())  # the longest run's target
-    colors = {method: f"C{i}" for i, method in enumerate(dict.fromkeys([*methods, *METHODS]))}
-    scales = {train.object_scale for train in configs.values()}
-    size = f", objects {scales.pop():g}x" if scales != {1.0} and len(scales) == 1 else ""
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.2), sharey=True, squeeze=False)
-    for ax, (n, members) in zip(axes[0], sorted(panels.items(), key=lambda item: item[0] or 0)):
-        draw_curves(ax, [path for path, _ in members], [method for _, method in members], colors)
-        ax.set_xlim(0, steps * 1.02)
-        ax.set_title(f"{title}, {n} objects{size}")
-    fig.tight_layout()
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
