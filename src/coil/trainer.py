@@ -15,6 +15,7 @@ import json
 import logging
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 import gymnasium as gym
@@ -172,9 +173,7 @@ class Run:
         if self.config.train.init_from is not None:
             init_from(self, Path(self.config.train.init_from))
         self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
-        with (self.out / METRICS).open("w", newline="") as f:
-            csv.writer(f).writerow(METRIC_COLUMNS)
+        self._write_records(rows=[])
         self.started = time.perf_counter()
 
     def resume(self) -> None:
@@ -188,13 +187,16 @@ class Run:
             self.load_buffer_state(saved)
         elif self.config.train.save_buffer:
             log.warning("%s has no replay buffer of step %d: it refills from the current policy", self.out, self.step)
-        rows = [row for row in rows if float(row["step"]) <= self.step]
+        self._write_records([row for row in rows if float(row["step"]) <= self.step])
+        self.started, self.start_step = time.perf_counter(), self.step
+
+    def _write_records(self, rows: list[dict]) -> None:
+        """config.json, and metrics.csv holding ``rows`` (the evaluations kept)."""
+        (self.out / CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
         with (self.out / METRICS).open("w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=METRIC_COLUMNS, restval="", extrasaction="ignore")
             writer.writeheader()
             writer.writerows(rows)
-        (self.out / CONFIG).write_text(json.dumps(self.config.to_dict(), indent=2) + "\n")
-        self.started, self.start_step = time.perf_counter(), self.step
 
     def state_dict(self) -> dict:
         return {
@@ -208,15 +210,13 @@ class Run:
         }
 
     def load_state_dict(self, state: dict, source: Path | str = "the checkpoint") -> None:
-        try:
+        with fitting(f"{source} does not fit this run's networks (keys missing or tensors of another shape)"):
             self.agent.load_state_dict(state["agent"])
             self.reward.load_state_dict(state["reward"])
             if state["reward_opt"] is not None:
                 self.reward.optimizer.load_state_dict(state["reward_opt"])
             self.rng.bit_generator.state = state["rng"]
             self.step, self.update_credit = int(state["step"]), float(state["update_credit"])
-        except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as err:
-            raise ValueError(f"{source} does not fit this run's networks (keys missing or tensors of another shape): {err}") from None
 
     def buffer_state(self) -> dict:
         """The replay buffer's stored rows (and extras), for ``DIR/buffer.pt``."""
@@ -252,6 +252,16 @@ def load_checkpoint(path: Path) -> dict:
     if not all(torch.isfinite(t).all() for t in _tensors(state) if t.is_floating_point()):
         raise ValueError(f"{path} holds weights that are NaN or infinite: the run diverged or the file is corrupt")
     return state
+
+
+@contextmanager
+def fitting(problem: str):
+    """Loading a checkpoint into networks it does not fit (keys missing, tensors of another shape)
+    raises ``ValueError``: ``problem``, then what torch said."""
+    try:
+        yield
+    except (RuntimeError, KeyError, TypeError, ValueError, AttributeError) as err:
+        raise ValueError(f"{problem}: {err}") from None
 
 
 def _tensors(tree):
@@ -293,10 +303,8 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     env = make_env(config.train)
     agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=config.train.seed)
     state = load_checkpoint(run_dir / CHECKPOINT)
-    try:
+    with fitting(f"{run_dir / CHECKPOINT} does not fit the networks of {run_dir / CONFIG}"):
         agent.load_state_dict(state["agent"])
-    except (RuntimeError, KeyError, TypeError) as err:
-        raise ValueError(f"{run_dir / CHECKPOINT} does not fit the networks of {run_dir / CONFIG}: {err}") from None
     env.close()
     return agent, config, int(state["step"])
 
@@ -331,13 +339,9 @@ def load_run(run_dir: Path) -> Run:
 def init_from(run: Run, source: Path) -> None:
     """Load the agent and the reward's model of a pre-trained run into a new one (fine-tuning)."""
     state = load_checkpoint(source / CHECKPOINT)
-    try:
+    with fitting(f"cannot fine-tune from {source}: its networks differ from this run's (same method and network settings needed)"):
         run.agent.load_state_dict(state["agent"])
         run.reward.load_state_dict(state["reward"])
-    except (RuntimeError, KeyError) as err:
-        raise ValueError(
-            f"cannot fine-tune from {source}: its networks differ from this run's (same method and network settings needed): {err}"
-        ) from err
     if state["reward_opt"] is not None and run.reward.optimizer is not None:
         run.reward.optimizer.load_state_dict(state["reward_opt"])
     log.info("initialised from %s (trained for %d steps)", source, state["step"])
