@@ -1,13 +1,10 @@
 """Reading a reward: data in which the goal interaction happens (a scripted pilot's episodes, with
 the exact counterfactual reward and the state labels of every transition), the rank correlation of
 a learned reward with the exact one, and the analysis of COIL (AAAI-24), "Analysis of COIL-SF
-Reward", Table 1. Magnetic Blocks labels every state relative to the goal (No-Event, Grab-A, Grab-B,
-Connect-AB, Connect-AB-Only, Connect-AX, Connect-BX; see ``MagneticBlocksEnv``); a reward that
-means "A and B interact" should be highest on Connect-AB(-Only) and low on No-Event and on
-connections to the wrong block. Stacking Box has labels of the same kind (Grab-A, Grab-B, Place-AB
-for the step A is put on B, Stack-AB while it rests there, Stack-AX, Stack-XB; see
-``StackingBoxEnv``). Beside the learned reward, the simulator's exact counterfactual reward per
-label (``oracle_samples``) shows what the learned one should have paid.
+Reward", Table 1: the mean reward per state label, relative to the goal (A, B) (the labels of
+``MagneticBlocksEnv`` and ``StackingBoxEnv``). A reward that means "A and B interact" should be
+highest on Connect-AB(-Only) and low on No-Event and on connections to the wrong block; beside it,
+the simulator's exact counterfactual reward per label (``oracle_samples``) shows what it should pay.
 """
 
 from __future__ import annotations
@@ -66,10 +63,7 @@ def pilot_play(
     obs, info = env.reset(seed=seed)
     use_pilot = True
     for _ in range(steps):
-        if use_pilot:
-            action = pilot(obs) + rng.normal(0.0, noise, low.shape)
-        else:
-            action = rng.uniform(low, high)
+        action = pilot(obs) + rng.normal(0.0, noise, low.shape) if use_pilot else rng.uniform(low, high)
         action = np.clip(action, low, high).astype(np.float32)
         a, b = (int(g) for g in obs["goal"])
         state = env.unwrapped.get_state() if oracle_samples else None
@@ -118,8 +112,6 @@ def spearman(x, y) -> float:
     rx, ry = rx - rx.mean(), ry - ry.mean()
     denom = np.sqrt((rx**2).sum() * (ry**2).sum())
     return float((rx * ry).sum() / denom) if denom > 0 else 0.0
-
-
 
 
 def reward_by_label(rewards: np.ndarray, labels: np.ndarray, names: tuple[str, ...]) -> list[dict]:

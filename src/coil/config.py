@@ -19,10 +19,7 @@ METHODS = ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "
 
 def param(default: Any, help: str, low: float | None = None, high: float | None = None, choices=None, integer=False):
     """A dataclass field with its help text and allowed values (checked by :func:`validate`)."""
-    return field(
-        default=default,
-        metadata={"help": help, "low": low, "high": high, "choices": choices, "integer": integer},
-    )
+    return field(default=default, metadata={"help": help, "low": low, "high": high, "choices": choices, "integer": integer})
 
 
 def validate(config) -> None:
@@ -95,12 +92,7 @@ class BufferConfig:
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
     move_held: bool = param(False, "also move a B the agent holds or grabs at this step (the paper's plain sampling)", choices=(True, False))
     settle: bool = param(True, "objects resting on a moved B drop with it gone, as in the simulator (envs with a 'z' column)", choices=(True, False))
-    relabel: float = param(
-        0.5,
-        "fraction of each batch given a hindsight goal: A the object held now or next, B where A is let go",
-        0.0,
-        1.0,
-    )
+    relabel: float = param(0.5, "fraction of each batch given a hindsight goal: A the object held now or next, B where A is let go", 0.0, 1.0)
 
     def __post_init__(self):
         validate(self)
@@ -160,16 +152,15 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> RunConfig:
-        kinds = SECTIONS
-        unknown = set(d) - set(kinds)
+        unknown = set(d) - set(SECTIONS)
         if unknown:
-            raise ValueError(f"unknown config sections {sorted(unknown)}; allowed: {sorted(kinds)}")
+            raise ValueError(f"unknown config sections {sorted(unknown)}; allowed: {sorted(SECTIONS)}")
         sections = {}
         for k, v in d.items():
-            allowed = {f.name for f in dataclasses.fields(kinds[k])}
+            allowed = {f.name for f in dataclasses.fields(SECTIONS[k])}
             if set(v) - allowed:
                 raise ValueError(f"unknown fields {sorted(set(v) - allowed)} in config section {k!r}; allowed: {sorted(allowed)}")
-            sections[k] = kinds[k](**v)
+            sections[k] = SECTIONS[k](**v)
         return cls(**sections)
 
 

@@ -46,15 +46,9 @@ class ObjectEnv(gym.Env):
         """Observations of one row per object and one for the agent, each within its (low, high),
         and the goal pair; actions of ``action_dim`` values in [-1, 1]."""
         n = self.num_objects
-        low, high = (np.tile(np.array(bound, dtype=np.float32), (n, 1)) for bound in objects)
-        agent_low, agent_high = (np.array(bound, dtype=np.float32) for bound in agent)
-        self.observation_space = spaces.Dict(
-            {
-                "objects": spaces.Box(low, high, dtype=np.float32),
-                "agent": spaces.Box(agent_low, agent_high, dtype=np.float32),
-                "goal": spaces.MultiDiscrete([n, n]),
-            }
-        )
+        objects = spaces.Box(*(np.tile(np.array(bound, dtype=np.float32), (n, 1)) for bound in objects), dtype=np.float32)  # (N, D)
+        agent = spaces.Box(*(np.array(bound, dtype=np.float32) for bound in agent), dtype=np.float32)
+        self.observation_space = spaces.Dict({"objects": objects, "agent": agent, "goal": spaces.MultiDiscrete([n, n])})
         self.action_space = spaces.Box(-1.0, 1.0, (action_dim,), dtype=np.float32)
 
     def _arguments(self) -> dict[str, Any]:

@@ -31,9 +31,7 @@ def _as_squares(squares, name: str) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.float64)
 
 
-def find_connections(
-    squares, angle_tol: float, gap_tol: float, min_overlap: float
-) -> Connections:
+def find_connections(squares, angle_tol: float, gap_tol: float, min_overlap: float) -> Connections:
     """Find the pairs of oriented squares that snap together.
 
     Args:

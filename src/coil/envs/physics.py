@@ -53,11 +53,7 @@ def make_world(arena_half: float, wall_thickness: float = 0.5) -> b2.world:
         (0.0, offset, half_len, wall_thickness),
         (0.0, -offset, half_len, wall_thickness),
     ):
-        walls.CreatePolygonFixture(
-            box=(hx, hy, (cx, cy), 0.0),
-            categoryBits=CATEGORY_WALL,
-            maskBits=CATEGORY_OBJECT | CATEGORY_AGENT,
-        )
+        walls.CreatePolygonFixture(box=(hx, hy, (cx, cy), 0.0), categoryBits=CATEGORY_WALL, maskBits=CATEGORY_OBJECT | CATEGORY_AGENT)
     return world
 
 

@@ -57,18 +57,12 @@ def check_reset_options(options, n: int, layout_columns: tuple[str, ...], agent_
     if layout is not None:
         cols = ", ".join(layout_columns)
         if not isinstance(layout, dict) or set(layout) - {"objects", "agent"}:
-            raise ValueError(
-                f"options['layout'] must be a dict with keys 'objects' ((N, {len(layout_columns)}): {cols}) "
-                f"and/or 'agent' ({', '.join(agent_columns)})"
-            )
+            raise ValueError(f"options['layout'] must be a dict with keys 'objects' ((N, {len(layout_columns)}): {cols}) and/or 'agent' ({', '.join(agent_columns)})")
         layout = dict(layout)
         if layout.get("objects") is not None:
             obj = np.asarray(layout["objects"], dtype=np.float64)
             if obj.shape != (n, len(layout_columns)) or not np.all(np.isfinite(obj)):
-                raise ValueError(
-                    f"layout 'objects' must be a finite ({n}, {len(layout_columns)}) array of {cols}, "
-                    f"got shape {obj.shape}"
-                )
+                raise ValueError(f"layout 'objects' must be a finite ({n}, {len(layout_columns)}) array of {cols}, got shape {obj.shape}")
             layout["objects"] = obj
         if layout.get("agent") is not None:
             ag = np.asarray(layout["agent"], dtype=np.float64)
