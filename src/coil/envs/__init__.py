@@ -13,18 +13,9 @@ __all__ = ["StackingBoxEnv", "MagneticBlocksEnv", "ENV_IDS"]
 
 ENV_IDS = ("coil/StackingBox-v0", "coil/MagneticBlocks-v0")
 
-if "coil/StackingBox-v0" not in registry:
-    register(
-        id="coil/StackingBox-v0",
-        entry_point="coil.envs.stacking_box:StackingBoxEnv",
-        max_episode_steps=100,
-        kwargs={"num_objects": 4, "object_scale": 1.0},
-    )
-
-if "coil/MagneticBlocks-v0" not in registry:
-    register(
-        id="coil/MagneticBlocks-v0",
-        entry_point="coil.envs.magnetic_blocks:MagneticBlocksEnv",
-        max_episode_steps=150,
-        kwargs={"num_objects": 4, "object_scale": 1.0},
-    )
+for env_id, entry_point, max_episode_steps in (
+    ("coil/StackingBox-v0", "coil.envs.stacking_box:StackingBoxEnv", 100),
+    ("coil/MagneticBlocks-v0", "coil.envs.magnetic_blocks:MagneticBlocksEnv", 150),
+):
+    if env_id not in registry:
+        register(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs={"num_objects": 4, "object_scale": 1.0})

@@ -197,12 +197,7 @@ class StackingBoxEnv(ObjectEnv):
 
     def _restack(self) -> None:
         """Recompute the levels, the held flags and the bottom-up order after a change of support."""
-        z = []
-        for i in range(self.num_objects):
-            k, s = 0, self._support[i]
-            while s >= 0:
-                k, s = k + 1, self._support[s]
-            z.append(k)
+        z = [len(self._below(i)) for i in range(self.num_objects)]
         self._objects[:, 2] = z
         self._objects[:, 5] = 0.0
         if self._held >= 0:
@@ -210,6 +205,14 @@ class StackingBoxEnv(ObjectEnv):
         support = self._support.tolist()
         self._floor = [(self._rows[i], self._boxes[i]) for i in range(self.num_objects) if self._on_floor(i)]
         self._stacked = [(i, support[i]) for i in sorted(range(self.num_objects), key=z.__getitem__) if support[i] >= 0]
+
+    def _below(self, i: int) -> list[int]:
+        """The boxes under box i, nearest first: its support, that box's support, ..."""
+        below, s = [], self._support[i]
+        while s >= 0:
+            below.append(int(s))
+            s = self._support[s]
+        return below
 
     def _top_of_stack(self, i: int) -> int:
         """The box at the top of the stack that box i belongs to (the held box excluded)."""
@@ -240,11 +243,7 @@ class StackingBoxEnv(ObjectEnv):
         self._held = i
         self._held_offset = (self._xy[i, 0] - ax, self._xy[i, 1] - ay)
         self._boxes[i].active = False
-        below, s = [], self._support[i]  # the stack it rests on is not "moved against"
-        while s >= 0:
-            below.append(int(s))
-            s = self._support[s]
-        self._touching = frozenset(below)
+        self._touching = frozenset(self._below(i))  # the stack it rests on is not "moved against"
         self._restack()
 
     def _place_held(self) -> None:
