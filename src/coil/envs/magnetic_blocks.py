@@ -165,13 +165,17 @@ class MagneticBlocksEnv(ObjectEnv):
         self._blocks = []
         for _ in range(self.num_objects):
             # bullet: continuous collision, so a block pushed fast stops at another's face
-            body = world.CreateDynamicBody(position=(0.0, 0.0), allowSleep=False, bullet=True, linearDamping=BLOCK_DAMPING, angularDamping=BLOCK_DAMPING)
+            body = world.CreateDynamicBody(
+                position=(0.0, 0.0), allowSleep=False, bullet=True, linearDamping=BLOCK_DAMPING, angularDamping=BLOCK_DAMPING
+            )
             mask = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT | physics.CATEGORY_AGENT
             body.CreatePolygonFixture(
                 box=(self.half, self.half), density=BLOCK_DENSITY, friction=FRICTION, categoryBits=physics.CATEGORY_OBJECT, maskBits=mask
             )
             self._blocks.append(body)
-        self._agent = world.CreateDynamicBody(position=(0.0, 0.0), allowSleep=False, linearDamping=AGENT_LINEAR_DAMPING, angularDamping=AGENT_ANGULAR_DAMPING)
+        self._agent = world.CreateDynamicBody(
+            position=(0.0, 0.0), allowSleep=False, linearDamping=AGENT_LINEAR_DAMPING, angularDamping=AGENT_ANGULAR_DAMPING
+        )
         mask = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT
         self._agent.CreateCircleFixture(
             radius=AGENT_RADIUS, density=AGENT_DENSITY, friction=FRICTION, categoryBits=physics.CATEGORY_AGENT, maskBits=mask

@@ -57,7 +57,10 @@ def check_reset_options(options, n: int, layout_columns: tuple[str, ...], agent_
     if layout is not None:
         cols = ", ".join(layout_columns)
         if not isinstance(layout, dict) or set(layout) - {"objects", "agent"}:
-            raise ValueError(f"options['layout'] must be a dict with keys 'objects' ((N, {len(layout_columns)}): {cols}) and/or 'agent' ({', '.join(agent_columns)})")
+            raise ValueError(
+                f"options['layout'] must be a dict with keys 'objects' ((N, {len(layout_columns)}): {cols}) "
+                f"and/or 'agent' ({', '.join(agent_columns)})"
+            )
         layout = dict(layout)
         if layout.get("objects") is not None:
             obj = np.asarray(layout["objects"], dtype=np.float64)
