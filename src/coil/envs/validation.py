@@ -65,10 +65,7 @@ def check_reset_options(options, n: int, layout_columns: tuple[str, ...], agent_
         if layout.get("objects") is not None:
             obj = np.asarray(layout["objects"], dtype=np.float64)
             if obj.shape != (n, len(layout_columns)) or not np.all(np.isfinite(obj)):
-                raise ValueError(
-                    f"layout 'objects' must be a finite ({n}, {len(layout_columns)}) array of {cols}, "
-                    f"got shape {obj.shape}"
-                )
+                raise ValueError(f"layout 'objects' must be a finite ({n}, {len(layout_columns)}) array of {cols}, got shape {obj.shape}")
             layout["objects"] = obj
         if layout.get("agent") is not None:
             ag = np.asarray(layout["agent"], dtype=np.float64)
