@@ -10,6 +10,8 @@ writes and reads its directory: ``config.json``, ``metrics.csv``, the checkpoint
 from __future__ import annotations
 
 import csv
+import ctypes
+import ctypes.util
 import dataclasses
 import json
 import logging
@@ -86,6 +88,22 @@ def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, det
     }
 
 
+def keep_freed_memory() -> None:
+    """Let glibc's malloc keep freed memory for the next allocation instead of handing it back.
+
+    Every update allocates and frees tensors of a few MB (the K counterfactual states' attention).
+    By default glibc returns such blocks to the system at once, and the next update pays for fresh
+    pages again: the counterfactual pass ran at half speed (docs/benchmarks.md, "Training speed").
+    Nothing changes but where memory comes from; a no-op where the C library has no ``mallopt``."""
+    m_trim_threshold, m_mmap_threshold = -1, -3  # from glibc's malloc.h
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        libc.mallopt(m_mmap_threshold, 64 << 20)  # blocks below 64 MB come from the heap, not mmap
+        libc.mallopt(m_trim_threshold, 256 << 20)  # and up to 256 MB of free heap stays in the process
+    except (OSError, AttributeError, TypeError):  # not glibc (macOS, Windows, musl without mallopt)
+        pass
+
+
 class Run:
     """Everything that lives through a run and goes into its checkpoint, and its directory."""
 
@@ -93,6 +111,7 @@ class Run:
         self.config = c = config
         self.out = Path(c.train.out)
         torch.set_num_threads(c.train.threads)
+        keep_freed_memory()
         self.env = make_env(c.train)
         self.eval_env = make_env(c.train)
         self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed)
