@@ -38,6 +38,14 @@ def polyak_update(params: list[torch.Tensor], target_params: list[torch.Tensor],
         torch._foreach_lerp_(target_params, params, tau)
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with its fused kernel (one call for all parameters), where this build and device have it."""
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):  # fused kernels missing for this device or build
+        return torch.optim.Adam(params, lr=lr)
+
+
 def egocentric(objects: torch.Tensor, agent: torch.Tensor) -> torch.Tensor:
     """Each object's row with its x, y (columns 0-1) relative to the agent's appended:
     (B, N, D), (B, Da) -> (B, N, D + 2)."""

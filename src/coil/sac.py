@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from coil.buffer import Batch, Obs, factored
 from coil.config import NetConfig, SACConfig
-from coil.nets import Actor, TwinCritic, make_encoder, polyak_update
+from coil.nets import Actor, TwinCritic, adam, make_encoder, polyak_update
 
 RewardFn = Callable[[Batch], torch.Tensor]
 
@@ -65,13 +65,6 @@ def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entro
     return -(log_alpha * (logp + target_entropy)).mean()
 
 
-def _adam(params, lr: float) -> torch.optim.Adam:
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError):  # fused kernels missing for this device or build
-        return torch.optim.Adam(params, lr=lr)
-
-
 class SAC:
     """The agent: networks, optimisers and the update. ``act`` takes env observations."""
 
@@ -99,9 +92,9 @@ class SAC:
         self.actor_params = list(self.actor.parameters())
         self.critic_params = list(self.critic.parameters())
         self.target_params = list(self.critic_target.parameters())
-        self.actor_opt = _adam(self.actor_params, config.lr_actor)
-        self.critic_opt = _adam(self.critic_params, config.lr_critic)
-        self.alpha_opt = _adam([self.log_alpha], config.lr_alpha)
+        self.actor_opt = adam(self.actor_params, config.lr_actor)
+        self.critic_opt = adam(self.critic_params, config.lr_critic)
+        self.alpha_opt = adam([self.log_alpha], config.lr_alpha)
         self.updates = 0
 
     @property
