@@ -96,6 +96,15 @@ def test_actions_respect_the_env_bounds():
     np.testing.assert_array_equal(agent.act(obs, deterministic=True), agent.act(obs, deterministic=True))
 
 
+def test_one_pass_for_many_observations_acts_as_one_pass_for_each():
+    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(), SMALL, seed=0)
+    observations = [env.reset(seed=k)[0] for k in range(5)]
+    together = agent.act_batch(observations, deterministic=True)
+    assert together.shape == (5, 3)
+    np.testing.assert_allclose(together, [agent.act(o, deterministic=True) for o in observations], atol=1e-6)
+
+
 def test_state_dict_round_trip_continues_identically():
     env, buf = collect("coil/StackingBox-v0", 300)
     a = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=0)
@@ -180,7 +189,7 @@ def fitted_one_state_critic() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
 
     for _ in range(500):
         agent.update(buf.sample(128, rng), lambda batch: reward(batch.action[:, 0]))
-    obs = agent.obs_to_tensors(s)
+    obs = agent.obs_to_tensors([s])
     grid = torch.linspace(-1, 1, 41)
     with torch.no_grad():
         features = agent.critic.encoder(obs)

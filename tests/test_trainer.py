@@ -52,14 +52,29 @@ def test_evaluation_takes_the_policys_mean_action_unless_asked_to_sample():
     config = tiny("unused")
     env = make_env(config.train)
     agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=0)
-    taken = []
-    act = agent.act
-    agent.act = lambda obs, **kwargs: taken.append((obs, act(obs, **kwargs))) or taken[-1][1]
+    taken, act_batch = [], agent.act_batch
+
+    def spy(observations, **kwargs):
+        actions = act_batch(observations, **kwargs)
+        taken.extend(zip(observations, actions))
+        return actions
+
+    agent.act_batch = spy
     evaluate(agent, env, episodes=1)
-    assert all(np.array_equal(a, act(o, deterministic=True)) for o, a in taken)
+    assert len(taken) == env.spec.max_episode_steps
+    assert all(np.array_equal(a, act_batch([o], deterministic=True)[0]) for o, a in taken)
     taken.clear()
     evaluate(agent, env, episodes=1, deterministic=False)
-    assert not any(np.allclose(a, act(o, deterministic=True), atol=1e-3) for o, a in taken)
+    assert taken and not any(np.allclose(a, act_batch([o], deterministic=True)[0], atol=1e-3) for o, a in taken)
+
+
+def test_episodes_side_by_side_are_the_same_episodes_as_one_after_another():
+    config = tiny("unused")
+    env = make_env(config.train)
+    agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=0)
+    one_by_one = evaluate(agent, env, episodes=7)
+    side_by_side = evaluate(agent, [make_env(config.train) for _ in range(3)], episodes=7)  # waves of 3, 3 and 1
+    assert side_by_side == pytest.approx(one_by_one)
 
 
 @pytest.mark.parametrize("method", ["coil-sf", "sparse-gt", "rnd", "oracle"])

@@ -150,7 +150,7 @@ def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000, oracle_sa
     from coil.trainer import load_run
 
     run = load_run(run_dir)
-    env = run.eval_env
+    env = run.eval_envs[0]
     names = getattr(env.unwrapped, "LABELS", None)
     if not names:
         raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/StackingBox-v0, coil/MagneticBlocks-v0)")

@@ -101,20 +101,25 @@ class SAC:
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.detach().exp()
 
-    def obs_to_tensors(self, obs) -> Obs:
-        """One env observation (a coil Dict, or a plain array) as a batch of one."""
-        obs, dev = factored(obs), self.device
+    def obs_to_tensors(self, observations: list) -> Obs:
+        """Env observations (coil Dicts, or plain arrays) as one batch."""
+        obs, dev = [factored(o) for o in observations], self.device
         return Obs(
-            torch.as_tensor(obs["objects"], dtype=torch.float32, device=dev).unsqueeze(0),
-            torch.as_tensor(obs["agent"], dtype=torch.float32, device=dev).unsqueeze(0),
-            torch.as_tensor(np.asarray(obs["goal"], dtype=np.int64), device=dev).unsqueeze(0),
+            torch.as_tensor(np.stack([o["objects"] for o in obs]), dtype=torch.float32, device=dev),  # (n, N, D)
+            torch.as_tensor(np.stack([o["agent"] for o in obs]), dtype=torch.float32, device=dev),  # (n, Da)
+            torch.as_tensor(np.stack([np.asarray(o["goal"], dtype=np.int64) for o in obs]), device=dev),  # (n, 2)
         )
 
     @torch.no_grad()
+    def act_batch(self, observations: list, deterministic: bool = False) -> np.ndarray:
+        """Actions for a list of env observations (one forward pass for all), in the env's action
+        units: (n, A)."""
+        action, _ = self.actor(self.critic.encoder(self.obs_to_tensors(observations)), deterministic=deterministic, generator=self.generator)
+        return (action * self.action_scale + self.action_bias).cpu().numpy()
+
     def act(self, obs, deterministic: bool = False) -> np.ndarray:
         """An action for one env observation, in the env's action units."""
-        action, _ = self.actor(self.critic.encoder(self.obs_to_tensors(obs)), deterministic=deterministic, generator=self.generator)
-        return (action[0] * self.action_scale + self.action_bias).cpu().numpy()
+        return self.act_batch([obs], deterministic)[0]
 
     @torch.no_grad()
     def policy(self, obs: Obs) -> torch.Tensor:

@@ -38,6 +38,7 @@ CHECKPOINT = "checkpoint.pt"
 BUFFER = "buffer.pt"  # written with TrainConfig.save_buffer, kept apart: large, and not for git
 METRICS = "metrics.csv"
 CONFIG = "config.json"
+EVAL_BATCH = 50  # evaluation episodes run side by side, the policy acting for all in one pass
 EVAL_SEED = 10_000  # evaluation episode k resets with seed EVAL_SEED + k: the same layouts and goals every time
 METRIC_COLUMNS = (
     "step", "success_rate", "interaction_fraction", "holding_a_fraction", "return",
@@ -57,29 +58,42 @@ def make_env(train, num_objects: int | None = None, object_scale: float | None =
         raise ValueError(f"cannot make the environment {train.env_id!r}: {err}") from None
 
 
-def evaluate(agent: SAC, env: gym.Env, episodes: int, seed: int = EVAL_SEED, deterministic: bool = True) -> dict[str, float]:
+def eval_envs(train, episodes: int, num_objects: int | None = None, object_scale: float | None = None) -> list[gym.Env]:
+    """Copies of the run's env for :func:`evaluate` to run side by side (at most ``EVAL_BATCH``)."""
+    return [make_env(train, num_objects, object_scale) for _ in range(max(1, min(episodes, EVAL_BATCH)))]
+
+
+def evaluate(agent: SAC, env: gym.Env | list[gym.Env], episodes: int, seed: int = EVAL_SEED, deterministic: bool = True) -> dict[str, float]:
     """The deterministic policy (the mean action; ``deterministic=False``: actions sampled from the
     policy) on ``episodes`` episodes with random goals (the same ones every time): an episode
     succeeds if the goal interaction happens at any step. Also the fractions of steps in
     interaction and holding A (the first half of every skill, a sign of progress), and the mean
-    episode return of the env's own reward."""
+    episode return of the env's own reward.
+
+    Given a list of copies of the env, as many episodes run side by side, and the policy acts for
+    all of them in one forward pass (:meth:`SAC.act_batch`): the same episodes, much faster."""
     if episodes < 1:
         raise ValueError(f"evaluation needs at least one episode, got {episodes}")
+    envs = env if isinstance(env, list) else [env]
     successes, in_interaction, holding_a, steps, total_return = 0, 0, 0, 0, 0.0
-    for k in range(episodes):
-        obs, info = env.reset(seed=seed + k)
-        done, hit = False, False
-        while not done:
-            goal_a = int(obs["goal"][0]) if isinstance(obs, dict) else None
-            obs, reward, terminated, truncated, info = env.step(agent.act(obs, deterministic=deterministic))
-            success = bool(info.get("is_success", False))
-            hit |= success
-            in_interaction += success
-            holding_a += goal_a is not None and info.get("held") == goal_a
-            total_return += float(reward)
-            steps += 1
-            done = terminated or truncated
-        successes += hit
+    for first in range(0, episodes, len(envs)):
+        running = {i: e.reset(seed=seed + first + i)[0] for i, e in enumerate(envs[: episodes - first])}  # copy -> its observation
+        hit = dict.fromkeys(running, False)
+        while running:
+            actions = agent.act_batch(list(running.values()), deterministic=deterministic)
+            for (i, obs), action in zip(list(running.items()), actions):
+                goal_a = int(obs["goal"][0]) if isinstance(obs, dict) else None
+                obs, reward, terminated, truncated, info = envs[i].step(action)
+                success = bool(info.get("is_success", False))
+                hit[i] |= success
+                in_interaction += success
+                holding_a += goal_a is not None and info.get("held") == goal_a
+                total_return += float(reward)
+                steps += 1
+                running[i] = obs
+                if terminated or truncated:
+                    del running[i]
+        successes += sum(hit.values())
     return {
         "success_rate": successes / episodes,
         "interaction_fraction": in_interaction / max(steps, 1),
@@ -113,7 +127,7 @@ class Run:
         torch.set_num_threads(c.train.threads)
         keep_freed_memory()
         self.env = make_env(c.train)
-        self.eval_env = make_env(c.train)
+        self.eval_envs = eval_envs(c.train, c.train.eval_episodes)
         self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed)
         self.oracle = c.train.method == "oracle"
         extras = None
@@ -334,7 +348,7 @@ def evaluate_run(run_dir: Path, episodes: int | None = None, deterministic: bool
     agent, config, step = load_agent(Path(run_dir))
     torch.set_num_threads(config.train.threads)
     episodes = config.train.eval_episodes if episodes is None else episodes
-    result = evaluate(agent, make_env(config.train, num_objects, object_scale), episodes, deterministic=deterministic)
+    result = evaluate(agent, eval_envs(config.train, episodes, num_objects, object_scale), episodes, deterministic=deterministic)
     return {
         "step": step,
         "env": config.train.env_id,
@@ -435,7 +449,7 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False, on_ev
 
         # evaluate the deterministic policy, log, checkpoint
         if run.step % c.train.eval_every == 0 or run.step == c.train.steps:
-            evaluation = evaluate(agent, run.eval_env, c.train.eval_episodes)
+            evaluation = evaluate(agent, run.eval_envs, c.train.eval_episodes)
             row = run.log(evaluation, info)
             if on_evaluation is not None:
                 on_evaluation(row)
