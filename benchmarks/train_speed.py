@@ -2,7 +2,8 @@
 
 For COIL-Forward, COIL-SF and SAC alone (``--method extrinsic``: the env's reward, no reward
 model) on Stacking Box with 3 objects and every default (batch 256, one update per env step, K = 4
-counterfactuals), on one torch thread. A rate is ``N / (t(W + 2N) - t(W + N))`` for two runs of
+counterfactuals), on one torch thread. A rate is ``N / (t(W + 2N) - t(W + N))`` (t: the process's CPU
+time, which other jobs on the machine do not inflate) for two runs of
 ``coil.train`` of W + N and W + 2N steps (W = the 1,000 warm-up steps), so that set-up, warm-up and
 the final evaluation cancel. Beside it, in the same process: the arithmetic of one training step
 (``torch.utils.flop_counter.FlopCounterMode`` over one reward-model update and one SAC update), the
@@ -10,9 +11,11 @@ GFLOP/s that achieves, and the machine's single-thread float32 matmul rate at th
 (1024x64 @ 64x64), the arithmetic's ceiling. Optionally (``--sb3``, the ``bench`` extra) SAC
 alone against Stable-Baselines3's SAC on Stacking Box with 4 objects. Usage::
 
-    python benchmarks/train_speed.py [--steps 1000] [--rounds 2] [--sb3] [--out FILE]
+    python benchmarks/train_speed.py [--steps 1000] [--rounds 2] [--baseline PYTHON] [--sb3] [--out FILE]
 
-Runs against whichever coil is installed, so the same script times an older checkout too.
+Runs against whichever coil is installed. ``--baseline PYTHON`` also times the coil that another
+interpreter imports (a virtual environment with an older checkout installed), each of its rates
+measured right after this coil's, so that old and new share the machine's state of the moment.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import argparse
 import json
 import platform
 import statistics
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -36,21 +40,26 @@ METHODS = ("coil-forward", "coil-sf", "extrinsic")
 WARMUP = SACConfig().warmup_steps
 
 
-def config(method: str, steps: int, out: Path) -> RunConfig:
+def config(method: str, steps: int, out: Path, device: str = "cpu") -> RunConfig:
     """The defaults, with one evaluation episode at the end only."""
-    return RunConfig(train=TrainConfig(method=method, steps=steps, eval_every=10**9, eval_episodes=1, threads=1, out=str(out)))
+    train = TrainConfig(method=method, steps=steps, eval_every=10**9, eval_episodes=1, threads=1, out=str(out))
+    return RunConfig(train=train, sac=SACConfig(device=device))
 
 
-def train_seconds(method: str, steps: int) -> float:
+def train_seconds(method: str, steps: int, device: str) -> float:
+    """Seconds of one ``coil.train``: on the CPU the process's own CPU time, which other jobs on the
+    machine do not inflate (with one torch thread it is the wall-clock time of a quiet machine);
+    on a GPU wall-clock time, since the CPU waits for the device."""
+    clock = time.process_time if device == "cpu" else time.perf_counter
     with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        coil.train(config(method, steps, Path(tmp) / "run"))
-        return time.perf_counter() - start
+        start = clock()
+        coil.train(config(method, steps, Path(tmp) / "run", device))
+        return clock() - start
 
 
-def pipeline_rate(method: str, steps: int) -> float:
+def pipeline_rate(method: str, steps: int, device: str = "cpu") -> float:
     """Env steps per second after the warm-up, set-up and evaluation cancelled out."""
-    short, long = train_seconds(method, WARMUP + steps), train_seconds(method, WARMUP + 2 * steps)
+    short, long = train_seconds(method, WARMUP + steps, device), train_seconds(method, WARMUP + 2 * steps, device)
     return steps / (long - short)
 
 
@@ -89,12 +98,12 @@ def matmul_gflops(seconds: float = 1.0) -> float:
     a, b = torch.randn(1024, 64), torch.randn(64, 64)
     for _ in range(100):
         a @ b
-    n, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
+    n, start = 0, time.process_time()
+    while time.process_time() - start < seconds:
         for _ in range(100):
             a @ b
         n += 100
-    return n * 2 * 1024 * 64 * 64 / (time.perf_counter() - start) / 1e9
+    return n * 2 * 1024 * 64 * 64 / (time.process_time() - start) / 1e9
 
 
 def sb3_rates(steps: int, seed: int) -> tuple[float, float]:
@@ -138,15 +147,25 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000, help="timed steps N per rate")
     parser.add_argument("--rounds", type=int, default=2, help="rates per method (interleaved); the median is reported")
     parser.add_argument("--sb3", action="store_true", help="also SAC alone against Stable-Baselines3's")
+    parser.add_argument("--baseline", metavar="PYTHON", help="also time the coil of this interpreter, side by side")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="where the networks run (SACConfig.device)")
+    parser.add_argument("--one-rate", choices=METHODS, help=argparse.SUPPRESS)  # what --baseline runs
+
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_speed.json")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.one_rate:
+        print(pipeline_rate(args.one_rate, args.steps, args.device))
+        return
 
-    rates = {m: [] for m in METHODS}
+    rates, baseline = {m: [] for m in METHODS}, {m: [] for m in METHODS}
     peaks = [matmul_gflops()]
     for _ in range(args.rounds):
         for method in METHODS:
-            rates[method].append(pipeline_rate(method, args.steps))
+            rates[method].append(pipeline_rate(method, args.steps, args.device))
+            if args.baseline:
+                command = [args.baseline, __file__, "--one-rate", method, "--steps", str(args.steps), "--device", args.device]
+                baseline[method].append(float(subprocess.run(command, check=True, capture_output=True, text=True).stdout.split()[-1]))
         peaks.append(matmul_gflops())
     peak = statistics.median(peaks)
     table = {}
@@ -155,12 +174,18 @@ def main() -> None:
         table[method] = {"steps_per_second": round(rate, 1), "all_rates": [round(r, 1) for r in rates[method]],
                          "gflop_per_step": round(gflop, 3), "achieved_gflops": round(rate * gflop, 1), "share_of_matmul_peak": round(rate * gflop / peak, 2)}  # fmt: skip
         print(f"{method:<14} {rate:6.1f} steps/s  {gflop:.3f} GFLOP/step  {rate * gflop:5.1f} GFLOP/s  ({rate * gflop / peak:.0%} of the matmul rate)")
+        if args.baseline:
+            old = statistics.median(baseline[method])
+            table[method].update(baseline_steps_per_second=round(old, 1), baseline_all_rates=[round(r, 1) for r in baseline[method]], speedup=round(rate / old, 2))
+            print(f"{'':<14} baseline {old:6.1f} steps/s: {rate / old:.2f}x")
     print(f"single-thread matmul 1024x64 @ 64x64: {peak:.1f} GFLOP/s")
     result = {
-        "command": f"python benchmarks/train_speed.py --steps {args.steps} --rounds {args.rounds}" + " --sb3" * args.sb3,
+        "command": f"python benchmarks/train_speed.py --steps {args.steps} --rounds {args.rounds} --device {args.device}" + " --sb3" * args.sb3 + (f" --baseline {args.baseline}" if args.baseline else ""),
         "coil": str(Path(coil.__file__).parent),
+        "baseline": args.baseline and subprocess.run([args.baseline, "-c", "import coil, pathlib; print(pathlib.Path(coil.__file__).parent)"], capture_output=True, text=True).stdout.strip(),
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}, torch {torch.__version__}",
-        "setting": "coil/StackingBox-v0, 3 objects, every default, 1 torch thread",
+        "setting": f"coil/StackingBox-v0, 3 objects, every default, 1 torch thread, networks on {args.device}",
+        "device": torch.cuda.get_device_name() if args.device == "cuda" else platform.processor() or platform.machine(),
         "pipelines": table,
         "matmul_gflops": round(peak, 1),
     }
