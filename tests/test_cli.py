@@ -173,6 +173,26 @@ def test_eval_with_no_episodes_is_a_one_line_error(finished_run, capsys):
     assert "at least 1" in one_line_error(capsys, main(["eval", str(finished_run), "--episodes", "0"]))
 
 
+def test_eval_first_seed_chooses_the_episodes(finished_run, capsys, monkeypatch):
+    from coil.envs import StackingBoxEnv
+
+    seeds = []
+    reset = StackingBoxEnv.reset
+
+    def recorded(self, *, seed=None, options=None):
+        seeds.append(seed)
+        return reset(self, seed=seed, options=options)
+
+    monkeypatch.setattr(StackingBoxEnv, "reset", recorded)
+    capsys.readouterr()
+    assert main(["eval", str(finished_run), "--episodes", "3", "--first-seed", "50000"]) == 0
+    assert json.loads(capsys.readouterr().out)["first_seed"] == 50000 and seeds == [50000, 50001, 50002]
+    seeds.clear()
+    assert main(["eval", str(finished_run), "--episodes", "2"]) == 0  # training's own evaluation episodes
+    assert json.loads(capsys.readouterr().out)["first_seed"] == 10000 and seeds == [10000, 10001]
+    assert "at least 0" in one_line_error(capsys, main(["eval", str(finished_run), "--first-seed", "-1"]))
+
+
 def test_resume_without_checkpoint_or_metrics_refuses_and_keeps_the_run(finished_run, tmp_path, capsys):
     capsys.readouterr()
     run = copy_run(finished_run, tmp_path)

@@ -130,7 +130,7 @@ def sweep_command(args: argparse.Namespace) -> dict:
 def eval_command(args: argparse.Namespace) -> dict:
     from coil.trainer import evaluate_run
 
-    record = evaluate_run(Path(args.run_dir), args.episodes, not args.stochastic, args.num_objects, args.object_scale)
+    record = evaluate_run(Path(args.run_dir), args.episodes, not args.stochastic, args.num_objects, args.object_scale, args.first_seed)
     return {"run": str(args.run_dir), **record}
 
 
@@ -241,6 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-objects", type=positive_int, default=None, help="evaluate on this many objects instead")
     p.add_argument("--object-scale", type=float, default=None, help="evaluate on objects of this size instead")
     p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes")
+    p.add_argument(
+        "--first-seed", type=int, default=None, metavar="S",
+        help="episode k resets with seed S + k (default: the episodes training evaluates on; 50000, say, gives episodes training never used)",
+    )  # fmt: skip
     p.add_argument("--stochastic", action="store_true", help="sample actions from the policy instead of taking its mean (training's evaluations take the mean)")
     p.set_defaults(handler=eval_command)
 

@@ -74,6 +74,8 @@ def evaluate(agent: SAC, env: gym.Env | list[gym.Env], episodes: int, seed: int 
     all of them in one forward pass (:meth:`SAC.act_batch`): the same episodes, much faster."""
     if episodes < 1:
         raise ValueError(f"evaluation needs at least one episode, got {episodes}")
+    if seed < 0:
+        raise ValueError(f"evaluation seeds must be whole numbers of at least 0, got a first seed of {seed}")
     envs = env if isinstance(env, list) else [env]
     successes, in_interaction, holding_a, steps, total_return = 0, 0, 0, 0, 0.0
     for first in range(0, episodes, len(envs)):
@@ -342,19 +344,25 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     return agent, config, int(state["step"])
 
 
-def evaluate_run(run_dir: Path, episodes: int | None = None, deterministic: bool = True, num_objects: int | None = None, object_scale: float | None = None) -> dict:
+def evaluate_run(
+    run_dir: Path, episodes: int | None = None, deterministic: bool = True, num_objects: int | None = None, object_scale: float | None = None, first_seed: int | None = None
+) -> dict:
     """A run directory's checkpoint evaluated (:func:`evaluate`; ``episodes`` default: the run's
-    own ``eval_episodes``), on its env or one with other objects: the record ``coil eval`` prints."""
+    own ``eval_episodes``), on its env or one with other objects: the record ``coil eval`` prints.
+    Episode k resets with seed ``first_seed + k``; the default (``EVAL_SEED``) repeats training's
+    own evaluation episodes, and a first seed past them (50,000, say) gives episodes training never saw."""
+    first_seed = EVAL_SEED if first_seed is None else first_seed
     agent, config, step = load_agent(Path(run_dir))
     torch.set_num_threads(config.train.threads)
     episodes = config.train.eval_episodes if episodes is None else episodes
-    result = evaluate(agent, eval_envs(config.train, episodes, num_objects, object_scale), episodes, deterministic=deterministic)
+    result = evaluate(agent, eval_envs(config.train, episodes, num_objects, object_scale), episodes, seed=first_seed, deterministic=deterministic)
     return {
         "step": step,
         "env": config.train.env_id,
         "num_objects": num_objects or config.train.num_objects,
         "object_scale": object_scale or config.train.object_scale,
         "episodes": episodes,
+        "first_seed": first_seed,
         "policy": "deterministic" if deterministic else "stochastic",
         **result,
     }
