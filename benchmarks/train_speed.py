@@ -25,6 +25,7 @@ import json
 import platform
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -57,10 +58,16 @@ def train_seconds(method: str, steps: int, device: str) -> float:
         return clock() - start
 
 
-def pipeline_rate(method: str, steps: int, device: str = "cpu") -> float:
-    """Env steps per second after the warm-up, set-up and evaluation cancelled out."""
-    short, long = train_seconds(method, WARMUP + steps, device), train_seconds(method, WARMUP + 2 * steps, device)
-    return steps / (long - short)
+def pipeline_rate(method: str, steps: int, device: str = "cpu", python: str = sys.executable) -> float:
+    """Env steps per second after the warm-up, set-up and evaluation cancelled out; each of the two
+    runs in a fresh process of ``python`` (so that one-time costs, imports and first allocations,
+    fall on both alike, for this coil and a baseline's)."""
+
+    def seconds(total: int) -> float:
+        command = [python, __file__, "--one-time", method, "--steps", str(total), "--device", device]
+        return float(subprocess.run(command, check=True, capture_output=True, text=True).stdout.split()[-1])
+
+    return steps / (seconds(WARMUP + 2 * steps) - seconds(WARMUP + steps))
 
 
 def step_gflop(method: str) -> float:
@@ -149,13 +156,13 @@ def main() -> None:
     parser.add_argument("--sb3", action="store_true", help="also SAC alone against Stable-Baselines3's")
     parser.add_argument("--baseline", metavar="PYTHON", help="also time the coil of this interpreter, side by side")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="where the networks run (SACConfig.device)")
-    parser.add_argument("--one-rate", choices=METHODS, help=argparse.SUPPRESS)  # what --baseline runs
+    parser.add_argument("--one-time", choices=METHODS, help=argparse.SUPPRESS)  # one run's seconds (--steps in all)
 
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_speed.json")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    if args.one_rate:
-        print(pipeline_rate(args.one_rate, args.steps, args.device))
+    if args.one_time:
+        print(train_seconds(args.one_time, args.steps, args.device))
         return
 
     rates, baseline = {m: [] for m in METHODS}, {m: [] for m in METHODS}
@@ -164,8 +171,7 @@ def main() -> None:
         for method in METHODS:
             rates[method].append(pipeline_rate(method, args.steps, args.device))
             if args.baseline:
-                command = [args.baseline, __file__, "--one-rate", method, "--steps", str(args.steps), "--device", args.device]
-                baseline[method].append(float(subprocess.run(command, check=True, capture_output=True, text=True).stdout.split()[-1]))
+                baseline[method].append(pipeline_rate(method, args.steps, args.device, python=args.baseline))
         peaks.append(matmul_gflops())
     peak = statistics.median(peaks)
     table = {}
