@@ -110,22 +110,20 @@ class SAC:
             torch.as_tensor(np.stack([np.asarray(o["goal"], dtype=np.int64) for o in obs]), device=dev),  # (n, 2)
         )
 
-    @torch.no_grad()
     def act_batch(self, observations: list, deterministic: bool = False) -> np.ndarray:
         """Actions for a list of env observations (one forward pass for all), in the env's action
         units: (n, A)."""
-        action, _ = self.actor(self.critic.encoder(self.obs_to_tensors(observations)), deterministic=deterministic, generator=self.generator)
-        return (action * self.action_scale + self.action_bias).cpu().numpy()
+        return self.policy(self.obs_to_tensors(observations), deterministic).cpu().numpy()
 
     def act(self, obs, deterministic: bool = False) -> np.ndarray:
         """An action for one env observation, in the env's action units."""
         return self.act_batch([obs], deterministic)[0]
 
     @torch.no_grad()
-    def policy(self, obs: Obs) -> torch.Tensor:
-        """Actions a ~ pi(. | s, g) for a batch of observations, in env units (for the successor
-        features' TD targets)."""
-        action, _ = self.actor(self.critic.encoder(obs), generator=self.generator)
+    def policy(self, obs: Obs, deterministic: bool = False) -> torch.Tensor:
+        """Actions a ~ pi(. | s, g) (with ``deterministic``, the mean action) for a batch of
+        observations, in env units: what the env is given, and the successor features' TD targets."""
+        action, _ = self.actor(self.critic.encoder(obs), deterministic=deterministic, generator=self.generator)
         return action * self.action_scale + self.action_bias
 
     def to_unit_action(self, env_action: torch.Tensor) -> torch.Tensor:
