@@ -17,6 +17,8 @@ from pathlib import Path
 
 import torch
 
+from coil.trainer import named_tensors
+
 WALL_CLOCK = ("steps_per_second", "wall_s")
 CHECKPOINT = "checkpoint.pt"
 
@@ -33,21 +35,9 @@ def differences(old: list[dict[str, str]], new: list[dict[str, str]]) -> list[st
     return [f"row {i} {k}: {a[k]} != {b[k]}" for i, (a, b) in enumerate(zip(old, new)) for k in columns if a[k] != b[k]]
 
 
-def tensors(tree, prefix: str = ""):
-    """(name, tensor) for every tensor in a nested checkpoint."""
-    if isinstance(tree, torch.Tensor):
-        yield prefix, tree
-    elif isinstance(tree, dict):
-        for key, value in tree.items():
-            yield from tensors(value, f"{prefix}.{key}" if prefix else str(key))
-    elif isinstance(tree, (list, tuple)):
-        for i, value in enumerate(tree):
-            yield from tensors(value, f"{prefix}.{i}")
-
-
 def checkpoint_differences(old: Path, new: Path) -> list[str]:
-    a = dict(tensors(torch.load(old, map_location="cpu", weights_only=True)))
-    b = dict(tensors(torch.load(new, map_location="cpu", weights_only=True)))
+    a = dict(named_tensors(torch.load(old, map_location="cpu", weights_only=True)))
+    b = dict(named_tensors(torch.load(new, map_location="cpu", weights_only=True)))
     if a.keys() != b.keys():
         return [f"checkpoint tensors differ: {sorted(a.keys() ^ b.keys())}"]
     out = []
@@ -67,10 +57,10 @@ def main() -> int:
     args = parser.parse_args()
     old, new = read(args.old), read(args.new)
     diff = differences(old, new)
-    if (args.old / CHECKPOINT).exists() and (args.new / CHECKPOINT).exists():
+    both = (args.old / CHECKPOINT).exists() and (args.new / CHECKPOINT).exists()
+    if both:
         diff += checkpoint_differences(args.old / CHECKPOINT, args.new / CHECKPOINT)
     shared = [k for k in old[0] if k in new[0] and k not in WALL_CLOCK] if old and new else []
-    both = (args.old / CHECKPOINT).exists() and (args.new / CHECKPOINT).exists()
     print("\n".join(diff) if diff else f"identical: {len(old)} rows, columns {', '.join(shared)}" + (", and the checkpoints" if both else ""))
     return 1 if diff else 0
 

@@ -252,14 +252,14 @@ def test_the_oracle_needs_an_env_it_can_intervene_on(tmp_path):
 
 @pytest.mark.parametrize("method", ["coil-forward", "coil-sf", "oracle"])
 def test_two_seeded_runs_are_identical_but_for_the_clock(tmp_path, method):
-    from coil.trainer import _tensors
+    from coil.trainer import named_tensors
 
     for name in ("a", "b"):
         train(tiny(tmp_path / name, method=method, steps=240))
     columns = [k for k in METRIC_COLUMNS if k not in ("steps_per_second", "wall_s")]
     assert [[r[k] for k in columns] for r in metrics(tmp_path / "a")] == [[r[k] for k in columns] for r in metrics(tmp_path / "b")]
-    a, b = (list(_tensors(load_checkpoint(tmp_path / name / CHECKPOINT))) for name in ("a", "b"))
-    assert len(a) == len(b) > 50 and all(torch.equal(x, y) for x, y in zip(a, b))
+    a, b = (list(named_tensors(load_checkpoint(tmp_path / name / CHECKPOINT))) for name in ("a", "b"))
+    assert len(a) == len(b) > 50 and all(m == n and torch.equal(x, y) for (m, x), (n, y) in zip(a, b))
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
@@ -272,6 +272,6 @@ def test_a_run_trains_end_to_end_on_a_cuda_device(tmp_path, method):
 
 
 def _all_tensors(state):
-    from coil.trainer import _tensors
+    from coil.trainer import named_tensors
 
-    return list(_tensors(state))
+    return [t for _, t in named_tensors(state)]

@@ -284,7 +284,7 @@ def load_checkpoint(path: Path) -> dict:
         raise ValueError(f"{path} is not a readable coil checkpoint ({type(err).__name__}: {err})") from err
     if not isinstance(state, dict) or state.get("format") != "coil-checkpoint-1":
         raise ValueError(f"{path} is a torch file but not a coil checkpoint")
-    if not all(torch.isfinite(t).all() for t in _tensors(state) if t.is_floating_point()):
+    if not all(torch.isfinite(t).all() for _, t in named_tensors(state) if t.is_floating_point()):
         raise ValueError(f"{path} holds weights that are NaN or infinite: the run diverged or the file is corrupt")
     return state
 
@@ -299,16 +299,16 @@ def fitting(problem: str):
         raise ValueError(f"{problem}: {err}") from None
 
 
-def _tensors(tree):
-    """Every tensor in a nested checkpoint."""
+def named_tensors(tree, prefix: str = ""):
+    """(dotted name, tensor) for every tensor in a nested checkpoint."""
     if isinstance(tree, torch.Tensor):
-        yield tree
+        yield prefix, tree
     elif isinstance(tree, dict):
-        for value in tree.values():
-            yield from _tensors(value)
+        for key, value in tree.items():
+            yield from named_tensors(value, f"{prefix}.{key}" if prefix else str(key))
     elif isinstance(tree, (list, tuple)):
-        for value in tree:
-            yield from _tensors(value)
+        for i, value in enumerate(tree):
+            yield from named_tensors(value, f"{prefix}.{i}")
 
 
 def _load_buffer(path: Path) -> dict | None:
