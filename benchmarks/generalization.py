@@ -29,7 +29,7 @@ from campaign import RESULTS
 from coil.config import RunConfig
 from coil.plots import draw_curves, run_curves
 from coil.sweep import last_step, run_sweep
-from coil.trainer import CHECKPOINT, evaluate, load_agent, make_env, read_config, read_metrics
+from coil.trainer import CHECKPOINT, eval_envs, evaluate, load_agent, read_config, read_metrics
 
 SETTINGS = ((4, 0.33), (4, 0.66), (6, 1.0), (6, 0.66))  # (objects, object scale), Figure 4 (a)-(d)
 STARTS = ("fine-tuned", "scratch")
@@ -74,7 +74,7 @@ def zero_shot(source: Path, episodes: int) -> dict[str, dict]:
     for n, scale in (own, *SETTINGS):
         results[f"{n}obj-scale{scale:g}"] = {
             "objects": n, "object_scale": scale, "episodes": episodes,
-            **evaluate(agent, make_env(config.train, n, scale), episodes),
+            **evaluate(agent, eval_envs(config.train, episodes, n, scale), episodes),
         }  # fmt: skip
     return {"source": str(source), "source_step": step, "settings": results}
 

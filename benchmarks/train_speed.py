@@ -15,7 +15,8 @@ alone against Stable-Baselines3's SAC on Stacking Box with 4 objects. Usage::
 
 Runs against whichever coil is installed. ``--baseline PYTHON`` also times the coil that another
 interpreter imports (a virtual environment with an older checkout installed), each of its rates
-measured right after this coil's, so that old and new share the machine's state of the moment.
+measured right after this coil's, so that old and new share the machine's state of the moment;
+every timed run has a fresh process of its own, this coil's and the baseline's alike.
 """
 
 from __future__ import annotations
@@ -157,7 +158,6 @@ def main() -> None:
     parser.add_argument("--baseline", metavar="PYTHON", help="also time the coil of this interpreter, side by side")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="where the networks run (SACConfig.device)")
     parser.add_argument("--one-time", choices=METHODS, help=argparse.SUPPRESS)  # one run's seconds (--steps in all)
-
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train_speed.json")
     args = parser.parse_args()
     torch.set_num_threads(1)
