@@ -1,6 +1,6 @@
-"""Probe (issue 29): half a gradient step per environment step (``--sac-updates-per-step 0.5``, the
-update-to-data ratio of HER's original setup) against the default one, for COIL-Forward on Stacking
-Box with 3 objects, boxes 1.5x, 50,000 steps, 3 seeds.
+"""The test behind the default of half a gradient step per environment step (issue 29;
+``--sac-updates-per-step 0.5``, the update-to-data ratio of HER's original setup) against one per
+step, the default before, on Stacking Box with 3 objects, boxes 1.5x, 50,000 steps, 3 seeds.
 
 For COIL-Forward the baseline is the committed campaign (benchmarks/results/stacking_box_x1.5_runs/
 3obj-coil-forward-s*, every setting the same but the update ratio); for other methods (COIL-SF's

@@ -45,7 +45,7 @@ def test_a_run_writes_its_config_metrics_and_checkpoint(tmp_path):
     assert list(rows[0]) == list(METRIC_COLUMNS)
     assert read_config(run) == tiny(run)  # config.json round-trips exactly
     state = load_checkpoint(run / CHECKPOINT)
-    assert state["step"] == 240 and state["agent"]["updates"] == 240 - 60
+    assert state["step"] == 240 and state["agent"]["updates"] == 90  # 240 - 60 steps after the warm-up, half an update each
 
 
 def test_evaluation_takes_the_policys_mean_action_unless_asked_to_sample():
@@ -104,7 +104,7 @@ def test_the_reward_model_learns_from_change_rich_batches_and_sac_from_uniform_o
     monkeypatch.setattr(ReplayBuffer, "sample", spy)
     config = dataclasses.replace(tiny(tmp_path / "run", steps=120), reward=RewardConfig(change_batch=0.25))
     train(config)
-    updates = 120 - 60
+    updates = 30  # 120 - 60 steps after the warm-up, half an update each (the default)
     assert calls == [0.25, 0.0] * updates  # per update: the model's change-rich batch, then the critics' uniform one
 
 
@@ -113,7 +113,14 @@ def test_a_reward_without_a_model_draws_no_model_batch(tmp_path, monkeypatch):
     sample = ReplayBuffer.sample
     monkeypatch.setattr(ReplayBuffer, "sample", lambda self, *args: calls.append(args) or sample(self, *args))
     train(tiny(tmp_path / "run", method="sparse-gt", steps=120))
-    assert len(calls) == 120 - 60
+    assert len(calls) == 30  # one SAC batch per update, half an update per step after the warm-up
+
+
+@pytest.mark.parametrize("per_step, updates", [(2.0, 120), (1.0, 60), (0.25, 15), (0.0, 0)])
+def test_updates_per_step_sets_the_gradient_steps_after_the_warm_up(tmp_path, per_step, updates):
+    config = tiny(tmp_path / "run", method="sparse-gt", steps=120)
+    train(dataclasses.replace(config, sac=dataclasses.replace(config.sac, updates_per_step=per_step)))
+    assert load_checkpoint(tmp_path / "run" / CHECKPOINT)["agent"]["updates"] == updates  # 60 steps after the warm-up of 60
 
 
 def test_resume_continues_where_the_run_stopped(tmp_path):
@@ -123,7 +130,7 @@ def test_resume_continues_where_the_run_stopped(tmp_path):
     assert result["step"] == 240
     assert [int(r["step"]) for r in metrics(run)] == [120, 240]
     state = load_checkpoint(run / CHECKPOINT)
-    assert state["agent"]["updates"] == 240 - 60  # the update counter carried over
+    assert state["agent"]["updates"] == 90  # the update counter carried over: half an update per step after the warm-up
     saved = torch.load(run / BUFFER, weights_only=True)
     assert saved["size"] == 240 and saved["step"] == 240  # and so did the saved replay buffer
     assert read_config(run).train.steps == 240  # the new target is the run's own

@@ -71,7 +71,7 @@ class SACConfig:
     init_alpha: float = param(0.1, "initial entropy temperature", 1e-6, 100.0)
     target_entropy: float | None = param(None, "entropy target; None means -(action dimensions)", -1000.0, 1000.0)
     batch_size: int = param(256, "transitions per gradient step", 1, 65536, integer=True)
-    updates_per_step: float = param(1.0, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
+    updates_per_step: float = param(0.5, "gradient steps per environment step (update-to-data ratio)", 0.0, 64.0)
     warmup_steps: int = param(1000, "environment steps of uniformly random actions before learning", 0, 10**9, integer=True)
     device: str = param("cpu", "torch device for the networks", choices=("cpu", "cuda"))
 
