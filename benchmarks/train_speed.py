@@ -1,12 +1,12 @@
 """Training speed of the whole pipeline: environment steps per second of ``coil.train``.
 
 For COIL-Forward, COIL-SF and SAC alone (``--method extrinsic``: the env's reward, no reward
-model) on Stacking Box with 3 objects and every default (batch 256, one update per env step, K = 4
-counterfactuals), on one torch thread. A rate is ``N / (t(W + 2N) - t(W + N))`` (t: the process's CPU
+model) on Stacking Box with 3 objects and every default (batch 256, ``SACConfig.updates_per_step``
+updates per env step, K = 4 counterfactuals), on one torch thread. A rate is ``N / (t(W + 2N) - t(W + N))`` (t: the process's CPU
 time, which other jobs on the machine do not inflate) for two runs of
 ``coil.train`` of W + N and W + 2N steps (W = the 1,000 warm-up steps), so that set-up, warm-up and
 the final evaluation cancel. Beside it, in the same process: the arithmetic of one training step
-(``torch.utils.flop_counter.FlopCounterMode`` over one reward-model update and one SAC update), the
+(``torch.utils.flop_counter.FlopCounterMode`` over acting and the updates of one env step), the
 GFLOP/s that achieves, and the machine's single-thread float32 matmul rate at these shapes
 (1024x64 @ 64x64), the arithmetic's ceiling. Optionally (``--sb3``, the ``bench`` extra) SAC
 alone against Stable-Baselines3's SAC on Stacking Box with 4 objects. Usage::
@@ -72,7 +72,8 @@ def pipeline_rate(method: str, steps: int, device: str = "cpu", python: str = sy
 
 
 def step_gflop(method: str) -> float:
-    """GFLOP of one training step (the reward model's update, then SAC's) after the warm-up."""
+    """GFLOP of one training step after the warm-up: acting, and ``updates_per_step`` times the
+    reward model's update, then SAC's."""
     from torch.utils.flop_counter import FlopCounterMode
 
     from coil.trainer import Run
@@ -84,13 +85,14 @@ def step_gflop(method: str) -> float:
             obs, done = collect(run, obs, run.env.action_space.sample())
             obs = run.env.reset()[0] if done else obs
         batch = run.buffer.sample(256, run.rng, run.relabel)
-        counter = FlopCounterMode(display=False)
-        with counter:
+        update, act = FlopCounterMode(display=False), FlopCounterMode(display=False)
+        with update:
             if run.reward.optimizer is not None:
                 run.reward.update(batch)
             run.agent.update(batch, run.reward)
+        with act:
             run.agent.act(obs)
-        return counter.get_total_flops() / 1e9
+        return (run.config.sac.updates_per_step * update.get_total_flops() + act.get_total_flops()) / 1e9
 
 
 def collect(run, obs, action):
