@@ -26,7 +26,7 @@ from torch import nn
 
 from coil.buffer import Batch, Obs, ReplayBuffer, object_columns
 from coil.config import METHODS, NetConfig, RewardConfig
-from coil.nets import ForwardModel, SuccessorFeatures, adam, make_encoder, mlp, polyak_update
+from coil.nets import ForwardModel, SuccessorFeatures, make_encoder, mlp, polyak_update
 
 
 def gather_object(objects: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
@@ -193,7 +193,7 @@ class RewardModule(nn.Module):
 
     def _make_optimizer(self) -> None:
         params = [p for p in self.parameters() if p.requires_grad]
-        self.optimizer = adam(params, self.config.lr) if params else None
+        self.optimizer = torch.optim.Adam(params, lr=self.config.lr) if params else None  # not fused: same arithmetic as before
 
     def raw(self, batch: Batch) -> torch.Tensor:
         """The reward before normalisation: (B,)."""
