@@ -193,7 +193,9 @@ class RewardModule(nn.Module):
 
     def _make_optimizer(self) -> None:
         params = [p for p in self.parameters() if p.requires_grad]
-        self.optimizer = torch.optim.Adam(params, lr=self.config.lr) if params else None  # not fused: same arithmetic as before
+        # plain Adam, not fused: the fused kernel orders its float operations otherwise, and seeded runs
+        # would no longer repeat those of earlier versions (docs/benchmarks.md, "Training speed")
+        self.optimizer = torch.optim.Adam(params, lr=self.config.lr) if params else None
 
     def raw(self, batch: Batch) -> torch.Tensor:
         """The reward before normalisation: (B,)."""
