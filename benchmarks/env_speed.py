@@ -31,7 +31,7 @@ import coil  # noqa: F401  (registers the environments)
 from coil.envs import magnetic_blocks, physics, stacking_box
 
 BATCH = 1000  # steps between clock reads
-COIL_CASES = [("coil/StackingBox-v0", 4), ("coil/MagneticBlocks-v0", 4), ("coil/MagneticBlocks-v0", 8)]
+COIL_CASES = [("coil/StackingBox-v1", 4), ("coil/MagneticBlocks-v0", 4), ("coil/MagneticBlocks-v0", 8)]
 
 
 def env_loop(env, seconds: float, seed: int) -> float:
@@ -77,7 +77,7 @@ def raw_loop(env_id: str, num_objects: int, seconds: float, seed: int) -> float:
     world, agent = env._world, env._agent
     rng = np.random.default_rng(seed)
     vel_it, pos_it = physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS
-    if env_id == "coil/StackingBox-v0":  # boxes never turn: positions and velocities only
+    if env_id == "coil/StackingBox-v1":  # boxes never turn: positions and velocities only
         bodies, read_state = env._boxes + [agent], read_positions_and_velocities
         velocities = [tuple(v) for v in rng.uniform(-1, 1, (BATCH, 2)) * stacking_box.MAX_SPEED]
 

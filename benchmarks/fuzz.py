@@ -33,10 +33,10 @@ from coil.envs.pilots import pilot_for
 
 RESULTS = Path(__file__).parent / "results"
 CONFIGS = [
-    ("coil/StackingBox-v0", 3, 1.0),
-    ("coil/StackingBox-v0", 4, 1.0),
-    ("coil/StackingBox-v0", 8, 1.0),
-    ("coil/StackingBox-v0", 6, 1.5),
+    ("coil/StackingBox-v1", 3, 1.0),
+    ("coil/StackingBox-v1", 4, 1.0),
+    ("coil/StackingBox-v1", 8, 1.0),
+    ("coil/StackingBox-v1", 6, 1.5),
     ("coil/MagneticBlocks-v0", 4, 0.33),
     ("coil/MagneticBlocks-v0", 4, 0.66),
     ("coil/MagneticBlocks-v0", 4, 1.0),

@@ -34,7 +34,7 @@ LEARNED = ("coil-forward", "forward-curiosity", "coil-sf", "sid", "rnd")
 
 
 def collect(steps: int, seed: int, k: int) -> ReplayBuffer:
-    return pilot_play(gym.make("coil/StackingBox-v0", num_objects=3), steps, seed, pilot_fraction=0.6, oracle_samples=k)
+    return pilot_play(gym.make("coil/StackingBox-v1", num_objects=3), steps, seed, pilot_fraction=0.6, oracle_samples=k)
 
 
 def main() -> None:
@@ -48,7 +48,7 @@ def main() -> None:
     torch.set_num_threads(1)
     config = RewardConfig(normalize=False, sf_gamma=args.sf_gamma)
     train, test = collect(args.train, args.seed, config.counterfactuals), collect(args.test, args.seed + 1, config.counterfactuals)
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    env = gym.make("coil/StackingBox-v1", num_objects=3)
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(), seed=args.seed)
     held_out = test.sample(len(test), np.random.default_rng(0))
     oracle, stacked = held_out.extras["oracle"].numpy(), held_out.extras["onset"].numpy()

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from campaign import Campaign, main
 
-CAMPAIGN = Campaign(name="stacking_box", env_id="coil/StackingBox-v0", title="Stacking Box", upper_bounds=("oracle",))
+CAMPAIGN = Campaign(name="stacking_box", env_id="coil/StackingBox-v1", title="Stacking Box", upper_bounds=("oracle",))
 
 if __name__ == "__main__":
     main(CAMPAIGN, __doc__.split("\n\n")[0], steps=150_000, objects=[3])

@@ -125,7 +125,7 @@ def sb3_rates(steps: int, seed: int) -> tuple[float, float]:
     from coil.config import BufferConfig, NetConfig
     from coil.sac import SAC
 
-    warmup, env = 500, gym.make("coil/StackingBox-v0", num_objects=4)
+    warmup, env = 500, gym.make("coil/StackingBox-v1", num_objects=4)
     agent = SAC(env.observation_space, env.action_space, SACConfig(warmup_steps=warmup), NetConfig(), seed=seed)
     buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=warmup + steps))
     rng, (obs, _) = np.random.default_rng(seed), env.reset(seed=seed)
@@ -192,7 +192,7 @@ def main() -> None:
         "coil": str(Path(coil.__file__).parent),
         "baseline": args.baseline and subprocess.run([args.baseline, "-c", "import coil, pathlib; print(pathlib.Path(coil.__file__).parent)"], capture_output=True, text=True).stdout.strip(),
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}, torch {torch.__version__}",
-        "setting": f"coil/StackingBox-v0, 3 objects, every default, 1 torch thread, networks on {args.device}",
+        "setting": f"coil/StackingBox-v1, 3 objects, every default, 1 torch thread, networks on {args.device}",
         "device": torch.cuda.get_device_name() if args.device == "cuda" else platform.processor() or platform.machine(),
         "pipelines": table,
         "matmul_gflops": round(peak, 1),

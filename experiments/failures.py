@@ -108,7 +108,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent, config, step = load_agent(args.run)
-    if config.train.env_id != "coil/StackingBox-v0":
+    if not config.train.env_id.startswith("coil/StackingBox-"):
         raise SystemExit(f"{args.run} is a {config.train.env_id} run; this diagnostic reads Stacking Box runs")
     env = make_env(config.train, object_scale=args.object_scale)
     if args.field is not None:

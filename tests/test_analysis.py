@@ -46,7 +46,7 @@ def test_spearman_matches_a_direct_computation():
     assert spearman([0, 0, 1, 1], [0, 0, 1, 1]) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "coil/MagneticBlocks-v0"])
+@pytest.mark.parametrize("env_id", ["coil/StackingBox-v1", "coil/MagneticBlocks-v0"])
 def test_pilot_play_records_interactions_and_their_exact_reward(env_id):
     env = gym.make(env_id, num_objects=3)
     buf = pilot_play(env, 450, seed=0, pilot_fraction=1.0, oracle_samples=2)
@@ -58,12 +58,12 @@ def test_pilot_play_records_interactions_and_their_exact_reward(env_id):
     assert (oracle[onset] > 0).all()
     # the flags agree with the observations: the held flag of A is column 5 (SB) or 7 (MB)
     goal_a = buf.goal[:n, 0]
-    held_column = {"coil/StackingBox-v0": 5, "coil/MagneticBlocks-v0": 7}[env_id]
+    held_column = {"coil/StackingBox-v1": 5, "coil/MagneticBlocks-v0": 7}[env_id]
     np.testing.assert_array_equal(held_a, buf.next_objects[np.arange(n), goal_a, held_column] > 0.5)
 
 
 def test_pilot_play_draws_counterfactuals_with_the_given_buffer_config():
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    env = gym.make("coil/StackingBox-v1", num_objects=3)
     # B "moved" by zero noise is B put on the floor where it is: nothing changes while every box is on the floor
     still = BufferConfig(intervention="gaussian", noise_std=0.0)
     buf = pilot_play(env, 300, seed=0, pilot_fraction=1.0, oracle_samples=2, buffer_config=still)

@@ -201,7 +201,7 @@ def test_hindsight_goals_of_stacking_box_name_the_box_the_next_held_one_lands_on
     from coil.buffer import object_columns
     from coil.envs.pilots import pilot_for
 
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    env = gym.make("coil/StackingBox-v1", num_objects=3)
     buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=3000), object_columns=object_columns(env))
     pilot, rng = pilot_for(env), np.random.default_rng(0)
     obs, info = env.reset(seed=0)

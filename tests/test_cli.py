@@ -15,7 +15,7 @@ def test_demo_reports_the_pilots_success_and_saves_a_film_strip(tmp_path, capsys
     strip = tmp_path / "strip.png"
     assert main(["demo", "--episodes", "3", "--num-objects", "3", "--frames", str(strip)]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["env"] == "coil/StackingBox-v0" and result["episodes"] == 3
+    assert result["env"] == "coil/StackingBox-v1" and result["episodes"] == 3
     assert result["success_rate"] == 1.0 and 0 < result["mean_steps_to_success"] < 100
 
     import pygame

@@ -81,7 +81,7 @@ def test_running_scale_brings_rewards_to_unit_rms():
 
 def pilot_data(steps: int, num_objects: int = 3, seed: int = 0):
     """Stacking Box transitions, most from the noisy pilot (so interactions happen), some random."""
-    env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
+    env = gym.make("coil/StackingBox-v1", num_objects=num_objects)
     return env, pilot_play(env, steps, seed, pilot_fraction=0.7, oracle_samples=0)  # (coil.analysis)
 
 
@@ -153,7 +153,7 @@ def test_unknown_method_is_rejected(data):
         make_reward("empowerment", agent.dims, agent.action_dim, buf, agent.policy, NET, RewardConfig())
 
 
-def stacked_pair_env(env_id="coil/StackingBox-v0"):
+def stacked_pair_env(env_id="coil/StackingBox-v1"):
     """Stacking Box with box 0 (A) resting on box 1 (B) and box 2 far away."""
     env = gym.make(env_id, num_objects=3).unwrapped
     obs, _ = env.reset(seed=0, options={"goal": (0, 1), "layout": {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [-2.0, -2.0]]), "agent": np.array([0.0, 0.0])}})
@@ -165,7 +165,7 @@ def stacked_pair_env(env_id="coil/StackingBox-v0"):
 
 def test_oracle_is_positive_when_a_rests_on_b_and_exactly_zero_when_they_are_apart():
     env, obs = stacked_pair_env()
-    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    scratch = gym.make("coil/StackingBox-v1", num_objects=3)
     idle = np.array([0.0, 0.0, -1.0], dtype=np.float32)
     elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0], [-2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
     state = env.get_state()
@@ -184,7 +184,7 @@ def test_the_oracle_table_pays_only_the_pair_that_interacts_and_only_that_way_ro
     from coil.buffer import ReplayBuffer, object_columns
 
     env, obs = stacked_pair_env()
-    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    scratch = gym.make("coil/StackingBox-v1", num_objects=3)
     far = {**obs, "objects": np.array([[2.0, 2.0, 0, 0, 0, 0], [-2.0, 2.0, 0, 0, 0, 0], [2.0, -2.0, 0, 0, 0, 0]], dtype=np.float32)}
     buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=4), object_columns=object_columns(env))
     buffer.add(far, np.zeros(3, dtype=np.float32), 0.0, far, False)  # the only states the intervention can draw
@@ -201,7 +201,7 @@ def test_the_oracle_table_pays_only_the_pair_that_interacts_and_only_that_way_ro
 def test_the_oracle_pays_a_relabelled_goal_from_its_stored_table():
     from coil.buffer import ReplayBuffer, object_columns
 
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    env = gym.make("coil/StackingBox-v1", num_objects=3)
     buffer = ReplayBuffer.for_spaces(
         env.observation_space, env.action_space, BufferConfig(capacity=4), extras={"oracle": ((3, 3), np.float32)}, object_columns=object_columns(env)
     )
@@ -218,7 +218,7 @@ def test_a_held_b_is_never_moved_though_the_freed_cursor_would_grab_a():
     """Box 1 (B) stacked on box 0 (A) and held again: "had B been elsewhere" the cursor, grab still
     on, would pick up A. That is the agent's doing, not an interaction of A and B, so the oracle
     (like the learned rewards' interventions) leaves a held B where it is: reward 0."""
-    env = gym.make("coil/StackingBox-v0", num_objects=3).unwrapped
+    env = gym.make("coil/StackingBox-v1", num_objects=3).unwrapped
     layout = {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [-2.0, -2.0]]), "agent": np.array([1.2, 0.0])}
     obs, _ = env.reset(seed=0, options={"goal": (1, 0), "layout": layout})
     for _ in range(10):  # carry 1 onto 0 with the pilot
@@ -232,7 +232,7 @@ def test_a_held_b_is_never_moved_though_the_freed_cursor_would_grab_a():
     state = env.get_state()
     next_obs = env.step(hold)[0]
     elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
-    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    scratch = gym.make("coil/StackingBox-v1", num_objects=3)
     moved = scratch.unwrapped
     moved.set_state(moved.intervene(state, 1, elsewhere[0]))
     moved.step(hold)
@@ -248,7 +248,7 @@ def test_a_b_grabbed_off_a_at_this_step_is_not_moved_either():
     from coil.buffer import ReplayBuffer, object_columns
     from coil.config import BufferConfig
 
-    env = gym.make("coil/StackingBox-v0", num_objects=3).unwrapped
+    env = gym.make("coil/StackingBox-v1", num_objects=3).unwrapped
     layout = {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [-2.0, -2.0]]), "agent": np.array([1.2, 0.0])}
     obs, _ = env.reset(seed=0, options={"goal": (0, 1), "layout": layout})
     for _ in range(10):  # carry 1 onto 0 with the pilot (its goal: 1 on 0)
@@ -261,7 +261,7 @@ def test_a_b_grabbed_off_a_at_this_step_is_not_moved_either():
     next_obs = env.step(grab)[0]
     assert env._held == 1
     elsewhere = np.array([[2.0, 2.0, 0, 0, 0, 0]], dtype=np.float32)
-    scratch = gym.make("coil/StackingBox-v0", num_objects=3)
+    scratch = gym.make("coil/StackingBox-v1", num_objects=3)
     assert oracle_reward(scratch, state, grab, next_obs, 0, 1, elsewhere, move_held=True) > 0.1  # the cursor takes A
     assert oracle_reward(scratch, state, grab, next_obs, 0, 1, elsewhere) == 0.0
     buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=10), object_columns=object_columns(env))
@@ -310,7 +310,7 @@ def test_settled_counterfactual_levels_match_the_simulators_intervention():
     from coil.config import BufferConfig
     from coil.rewards import counterfactual_objects
 
-    env = gym.make("coil/StackingBox-v0", num_objects=4).unwrapped
+    env = gym.make("coil/StackingBox-v1", num_objects=4).unwrapped
     layout = {"objects": np.array([[0.0, 0.0], [1.2, 0.0], [1.2, 1.2], [-2.0, -2.0]]), "agent": np.array([1.2, 0.0])}
     obs, _ = env.reset(seed=0, options={"goal": (1, 0), "layout": layout})
     for goal in ((1, 0), (2, 1)):  # 1 onto 0, then 2 onto the stack
@@ -336,7 +336,7 @@ def test_the_oracles_counterfactual_rows_follow_the_buffers_intervention():
     from coil.config import BufferConfig
     from coil.rewards import counterfactual_rows
 
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    env = gym.make("coil/StackingBox-v1", num_objects=3)
     obs, _ = env.reset(seed=0, options={"goal": (0, 1)})
     buf = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=10, intervention="gaussian", noise_std=0.1), object_columns=object_columns(env))
     buf.add(obs, np.zeros(3, np.float32), 0.0, obs, False)

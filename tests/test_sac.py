@@ -34,7 +34,7 @@ def params(agent: SAC) -> torch.Tensor:
     return torch.cat([p.detach().flatten() for p in agent.actor_params + agent.critic_params])
 
 
-@pytest.mark.parametrize("env_id", ["coil/StackingBox-v0", "Pendulum-v1"])
+@pytest.mark.parametrize("env_id", ["coil/StackingBox-v1", "Pendulum-v1"])
 def test_seeded_training_is_reproducible_on_the_cpu(env_id):
     env, buf = collect(env_id, 300)
     runs = []
@@ -50,7 +50,7 @@ def test_seeded_training_is_reproducible_on_the_cpu(env_id):
 
 def test_critic_learns_a_known_reward_with_no_bootstrapping():
     """With gamma = 0 the soft Q target is just the reward: here a known function of the action."""
-    env, buf = collect("coil/StackingBox-v0", 2000, num_objects=3)
+    env, buf = collect("coil/StackingBox-v1", 2000, num_objects=3)
     agent = SAC(env.observation_space, env.action_space, SACConfig(gamma=0.0, batch_size=128, lr_critic=1e-3), SMALL, seed=0)
     rng = np.random.default_rng(0)
 
@@ -97,7 +97,7 @@ def test_actions_respect_the_env_bounds():
 
 
 def test_one_pass_for_many_observations_acts_as_one_pass_for_each():
-    env = gym.make("coil/StackingBox-v0", num_objects=3)
+    env = gym.make("coil/StackingBox-v1", num_objects=3)
     agent = SAC(env.observation_space, env.action_space, SACConfig(), SMALL, seed=0)
     observations = [env.reset(seed=k)[0] for k in range(5)]
     together = agent.act_batch(observations, deterministic=True)
@@ -106,7 +106,7 @@ def test_one_pass_for_many_observations_acts_as_one_pass_for_each():
 
 
 def test_state_dict_round_trip_continues_identically():
-    env, buf = collect("coil/StackingBox-v0", 300)
+    env, buf = collect("coil/StackingBox-v1", 300)
     a = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), SMALL, seed=0)
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -125,7 +125,7 @@ def test_state_dict_round_trip_continues_identically():
 
 
 def test_the_policy_loss_trains_the_actor_only_and_the_critic_loss_the_shared_encoder():
-    env, buf = collect("coil/StackingBox-v0", 300)
+    env, buf = collect("coil/StackingBox-v1", 300)
     agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), NetConfig(hidden=16, heads=2), seed=0)
     batch = buf.sample(32, np.random.default_rng(0))
     loss_q, features, _ = compute_loss_q(agent, batch._replace(action=agent.to_unit_action(batch.action)), batch.reward)

@@ -66,15 +66,15 @@ def test_every_state_that_play_reaches_is_accepted(env_id):
 
 
 REPRODUCTIONS = [
-    ("coil/StackingBox-v0", "support", lambda s: np.array([0, -1, -1, -1])),  # a box on itself: looped forever
-    ("coil/StackingBox-v0", "support", lambda s: np.array([1, 0, -1, -1])),  # a cycle: looped forever
-    ("coil/StackingBox-v0", "support", lambda s: np.array([1, -1, 1, -1])),  # two boxes on one box
-    ("coil/StackingBox-v0", "goal", lambda s: np.array([2, 2])),
-    ("coil/StackingBox-v0", "goal", lambda s: np.array([0, 9])),
-    ("coil/StackingBox-v0", "xy", lambda s: np.full_like(s["xy"], np.nan)),
-    ("coil/StackingBox-v0", "xy", lambda s: s["xy"] + 10.0),
-    ("coil/StackingBox-v0", "vel", lambda s: np.full_like(s["vel"], np.inf)),
-    ("coil/StackingBox-v0", "held", lambda s: -5),
+    ("coil/StackingBox-v1", "support", lambda s: np.array([0, -1, -1, -1])),  # a box on itself: looped forever
+    ("coil/StackingBox-v1", "support", lambda s: np.array([1, 0, -1, -1])),  # a cycle: looped forever
+    ("coil/StackingBox-v1", "support", lambda s: np.array([1, -1, 1, -1])),  # two boxes on one box
+    ("coil/StackingBox-v1", "goal", lambda s: np.array([2, 2])),
+    ("coil/StackingBox-v1", "goal", lambda s: np.array([0, 9])),
+    ("coil/StackingBox-v1", "xy", lambda s: np.full_like(s["xy"], np.nan)),
+    ("coil/StackingBox-v1", "xy", lambda s: s["xy"] + 10.0),
+    ("coil/StackingBox-v1", "vel", lambda s: np.full_like(s["vel"], np.inf)),
+    ("coil/StackingBox-v1", "held", lambda s: -5),
     ("coil/MagneticBlocks-v0", "held", lambda s: 2),  # a held index with no grab joint: segfaulted
     ("coil/MagneticBlocks-v0", "held", lambda s: 99),  # segfaulted too
     ("coil/MagneticBlocks-v0", "held", lambda s: -5),

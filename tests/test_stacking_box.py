@@ -16,7 +16,7 @@ STEP = sb.MAX_SPEED * sb.DT  # cursor travel per step at full speed
 
 
 def make(layout, agent, goal=(0, 1)):
-    env = gym.make("coil/StackingBox-v0", num_objects=len(layout)).unwrapped
+    env = gym.make("coil/StackingBox-v1", num_objects=len(layout)).unwrapped
     obs, info = env.reset(
         seed=0, options={"goal": goal, "layout": {"objects": np.array(layout, float), "agent": np.array(agent, float)}}
     )
@@ -65,6 +65,48 @@ def test_grab_picks_the_box_under_the_cursor_and_it_moves_with_the_cursor():
         obs, *_ = env.step(act(0.5, 0.3, 1.0))
     np.testing.assert_allclose(obs["objects"][0, :2] - obs["agent"][:2], offset, atol=1e-6)
     np.testing.assert_allclose(obs["agent"][:2], [0.1 + 5 * 0.5 * STEP, -0.1 + 5 * 0.3 * STEP], atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "agent, held_v1, held_v0",
+    [
+        ([0.44, 0.0], 0, -1),  # 0.09 beside the footprint's edge: the disc overlaps it, the point does not
+        ([0.42, 0.42], 0, -1),  # 0.099 from its corner
+        ([0.44, 0.44], -1, -1),  # 0.127 from its corner: out of reach
+        ([0.46, 0.0], -1, -1),  # 0.11 beside the edge
+        ([0.30, 0.20], 0, 0),  # over the box
+    ],
+)
+def test_v1_grabs_a_box_the_cursors_disc_overlaps_and_v0_only_one_under_its_centre(agent, held_v1, held_v0):
+    for env_class, held in ((sb.StackingBoxEnv, held_v1), (sb.StackingBoxV0Env, held_v0)):
+        env = env_class(num_objects=2)
+        env.reset(seed=0, options={"goal": (0, 1), "layout": {"objects": np.array([[0.0, 0.0], [2.0, 2.0]]), "agent": np.array(agent)}})
+        _, _, _, _, info = env.step(act(grab=1.0))
+        assert info["held"] == held, env_class.__name__
+
+
+def test_a_box_grabbed_at_the_edge_of_reach_snapshots_and_replays():
+    env, _, _ = make([[0.0, 0.0], [2.0, 2.0]], agent=[0.42, 0.42])
+    env.step(act(grab=1.0))
+    state = env.get_state()
+    fresh = gym.make("coil/StackingBox-v1", num_objects=2).unwrapped
+    fresh.set_state(state)
+    for _ in range(3):
+        a, b = env.step(act(-0.5, 0.2, 1.0))[0], fresh.step(act(-0.5, 0.2, 1.0))[0]
+        np.testing.assert_array_equal(a["objects"], b["objects"])
+
+
+@pytest.mark.parametrize("x, nearer", [(0.36, 0), (0.40, 1)])
+def test_of_two_boxes_within_reach_the_grab_takes_the_one_whose_centre_is_nearer(x, nearer):
+    env, _, _ = make([[0.0, 0.0], [0.75, 0.0]], agent=[x, 0.0])
+    _, _, _, _, info = env.step(act(grab=1.0))
+    assert info["held"] == nearer
+
+
+def test_stacking_box_v0_is_still_registered_and_gymnasium_says_it_is_out_of_date():
+    with pytest.warns(DeprecationWarning, match="out of date"):
+        env = gym.make("coil/StackingBox-v0", num_objects=2)
+    assert type(env.unwrapped) is sb.StackingBoxV0Env and env.unwrapped.grab_radius == 0.0
 
 
 def test_grab_over_empty_floor_holds_nothing():
@@ -257,7 +299,7 @@ def check_invariants(env, obs, info):
 
 @pytest.mark.parametrize("num_objects, object_scale", [(3, 1.0), (8, 1.0), (6, 1.5), (4, 0.5)])
 def test_invariants_hold_under_long_random_play(num_objects, object_scale):
-    env = gym.make("coil/StackingBox-v0", num_objects=num_objects, object_scale=object_scale)
+    env = gym.make("coil/StackingBox-v1", num_objects=num_objects, object_scale=object_scale)
     rng = np.random.default_rng(num_objects)
     obs, info = env.reset(seed=num_objects)
     stacked = 0
@@ -274,7 +316,7 @@ def test_invariants_hold_under_long_random_play(num_objects, object_scale):
 
 @pytest.mark.parametrize("num_objects", [2, 4, 8])
 def test_pilot_stacks_a_on_b_from_random_layouts(num_objects):
-    env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
+    env = gym.make("coil/StackingBox-v1", num_objects=num_objects)
     successes = 0
     for seed in range(40):
         obs, _ = env.reset(seed=1000 + seed)
@@ -286,7 +328,7 @@ def test_pilot_stacks_a_on_b_from_random_layouts(num_objects):
 
 @pytest.mark.parametrize("object_scale", [0.25, 1.0, 1.5])
 def test_object_scale_scales_the_boxes(object_scale):
-    env = gym.make("coil/StackingBox-v0", object_scale=object_scale).unwrapped
+    env = gym.make("coil/StackingBox-v1", object_scale=object_scale).unwrapped
     env.reset(seed=0)
     assert env.half == pytest.approx(sb.BOX_HALF * object_scale)
     vertices = env._boxes[0].fixtures[0].shape.vertices
@@ -296,14 +338,14 @@ def test_object_scale_scales_the_boxes(object_scale):
 @pytest.mark.parametrize("object_scale", [0.0, 0.2, 3.0, float("nan")])
 def test_bad_object_scale(object_scale):
     with pytest.raises(ValueError, match="object_scale"):
-        gym.make("coil/StackingBox-v0", object_scale=object_scale)
+        gym.make("coil/StackingBox-v1", object_scale=object_scale)
 
 
 def test_a_snapshot_with_a_stack_restores_into_a_fresh_env():
     env, obs, _ = make([[0.0, 0.0], [1.2, 0.0]], agent=[0.0, 0.0])
     carry(env, 0, 1)
     state = env.get_state()
-    fresh = gym.make("coil/StackingBox-v0", num_objects=2).unwrapped
+    fresh = gym.make("coil/StackingBox-v1", num_objects=2).unwrapped
     fresh.set_state(state)  # never reset: set_state alone must build the world
     for _ in range(3):
         a = act(0.4, 0.1, 1.0)
@@ -335,7 +377,7 @@ def test_labels_follow_a_stacking_of_a_on_b_step_by_step():
 
 
 def test_labels_agree_with_support_and_held_under_long_random_play():
-    env = gym.make("coil/StackingBox-v0", num_objects=4)
+    env = gym.make("coil/StackingBox-v1", num_objects=4)
     assert set(env.unwrapped.LABELS) == set(sb.LABELS) and sb.LABELS[0] == "No-Event"
     rng = np.random.default_rng(7)
     obs, info = env.reset(seed=7)

@@ -34,7 +34,7 @@ import gymnasium as gym
 import matplotlib.pyplot as plt
 import numpy as np
 
-import coil  # registers coil/StackingBox-v0 and coil/MagneticBlocks-v0
+import coil  # registers coil/StackingBox-v1 and coil/MagneticBlocks-v0
 from coil.envs.pilots import pilot_for
 
 SMOKE = os.environ.get("COIL_SMOKE") == "1"
@@ -44,12 +44,13 @@ print("environments:", coil.ENV_IDS)
 # %% [markdown]
 # ## Stacking Box
 #
-# A cursor flies over a floor of square boxes. It can grab the topmost box under it; a held box
-# moved against another box lands on top of that box's stack. Heights are integer *levels*. The
+# A cursor flies over a floor of square boxes. It can grab the topmost box that it overlaps (the
+# cursor is a disc of radius 0.1, the circle drawn); a held box moved against another box lands on
+# top of that box's stack. Heights are integer *levels*. The
 # goal $(A, B)$ asks for "A rests directly on B".
 
 # %%
-env = gym.make("coil/StackingBox-v0", num_objects=4, render_mode="rgb_array")
+env = gym.make("coil/StackingBox-v1", num_objects=4, render_mode="rgb_array")
 obs, info = env.reset(seed=0)
 print("goal (A, B):", obs["goal"])
 print("columns of obs['objects']:", coil.envs.stacking_box.OBJECT_COLUMNS)

@@ -49,7 +49,7 @@ K = 2 if SMOKE else 8  # counterfactual states of B per transition
 # step twice from it: once as it happened, once with B moved to a corner.
 
 # %%
-env = gym.make("coil/StackingBox-v0", num_objects=3, render_mode="rgb_array")
+env = gym.make("coil/StackingBox-v1", num_objects=3, render_mode="rgb_array")
 layout = {"objects": np.array([[-1.0, 0.0], [1.0, 0.0], [-2.0, -2.0]]), "agent": np.array([-1.0, 0.0])}
 obs, info = env.reset(seed=0, options={"goal": (0, 1), "layout": layout})
 pilot = pilot_for(env)
@@ -120,7 +120,7 @@ def oracle_along_pilot_episode(env_id, steps, seed):
     return np.array(oracle), np.array(success)
 
 
-oracle, success = oracle_along_pilot_episode("coil/StackingBox-v0", 60, seed=1)
+oracle, success = oracle_along_pilot_episode("coil/StackingBox-v1", 60, seed=1)
 fig, ax = plt.subplots(figsize=(7, 2.8))
 ax.plot(oracle, label="exact counterfactual reward (A, B)")
 ax.fill_between(range(len(success)), 0, success * oracle.max(), alpha=0.15, label="A rests on B")

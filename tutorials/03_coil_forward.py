@@ -58,7 +58,7 @@ torch.set_num_threads(1)
 # (`"oracle"`, for comparison) and whether A was put on B in that step (`"onset"`).
 
 # %%
-env = gym.make("coil/StackingBox-v0", num_objects=3)
+env = gym.make("coil/StackingBox-v1", num_objects=3)
 buffer = pilot_play(env, STEPS, seed=0, pilot_fraction=0.6, oracle_samples=4)
 rng = np.random.default_rng(0)
 print(f"{len(buffer)} transitions, {int(buffer.extras['onset'].sum())} of them put A on B")

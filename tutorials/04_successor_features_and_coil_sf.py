@@ -99,7 +99,7 @@ plt.show()
 # much as all later ones together.
 
 # %%
-env = gym.make("coil/StackingBox-v0", num_objects=3)
+env = gym.make("coil/StackingBox-v1", num_objects=3)
 buffer = pilot_play(env, STEPS, seed=0, pilot_fraction=1.0, oracle_samples=4)
 rng = np.random.default_rng(0)
 _, dims = observation_dims(env.observation_space)

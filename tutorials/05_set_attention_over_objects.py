@@ -57,7 +57,7 @@ print(inspect.getsource(AttentionBlock.forward))
 
 # %%
 def batch_of_observations(num_objects, count, seed=0):
-    env = gym.make("coil/StackingBox-v0", num_objects=num_objects)
+    env = gym.make("coil/StackingBox-v1", num_objects=num_objects)
     rows = [env.reset(seed=seed + k)[0] for k in range(count)]
     return Obs(
         torch.as_tensor(np.stack([o["objects"] for o in rows])),

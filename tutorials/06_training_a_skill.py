@@ -143,7 +143,7 @@ def episode(agent, env, seed: int) -> tuple[list, int | None]:
 
 
 agent, config, step = load_agent(coil_run)
-env = gym.make("coil/StackingBox-v0", num_objects=OBJECTS, render_mode="rgb_array")
+env = gym.make("coil/StackingBox-v1", num_objects=OBJECTS, render_mode="rgb_array")
 for tries in range(1, 3 if SMOKE else 21):
     frames, first = episode(agent, env, seed=100 + tries)
     if first is not None:

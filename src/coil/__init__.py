@@ -1,6 +1,6 @@
 """coil: Counterfactual Object Interaction Learning (COIL, AAAI-24) in compact PyTorch.
 
-``import coil`` registers the environments (``coil/StackingBox-v0``, ``coil/MagneticBlocks-v0``) with
+``import coil`` registers the environments (``coil/StackingBox-v1``, ``coil/MagneticBlocks-v0``) with
 Gymnasium; ``coil.train(config)`` trains a skill (see ``coil.trainer``).
 """
 

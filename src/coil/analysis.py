@@ -153,7 +153,7 @@ def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000, oracle_sa
     env = run.eval_envs[0]
     names = getattr(env.unwrapped, "LABELS", None)
     if not names:
-        raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/StackingBox-v0, coil/MagneticBlocks-v0)")
+        raise ValueError(f"{run.config.train.env_id} has no state labels; the analysis needs an env that has them (coil/StackingBox-v1, coil/MagneticBlocks-v0)")
     steps = episodes * env.spec.max_episode_steps
     data = pilot_play(
         env, steps, seed=seed, pilot_fraction=1.0, noise=0.0, oracle_samples=oracle_samples, policy=run.agent.act,

@@ -260,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=analyze_command)
 
     p = sub.add_parser("demo", help="run an environment's scripted pilot and report its success rate")
-    p.add_argument("--env", default="coil/StackingBox-v0", choices=sorted(PILOTS), help="environment id")
+    p.add_argument("--env", default="coil/StackingBox-v1", choices=sorted(PILOTS), help="environment id")
     p.add_argument("--num-objects", type=int, default=4, help="number of objects (2 to 8)")
     p.add_argument("--episodes", type=positive_int, default=20, help="episodes to run")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")

@@ -120,7 +120,7 @@ class RewardConfig:
 class TrainConfig:
     """One training run: which env and method, how long, how it is evaluated and saved."""
 
-    env_id: str = param("coil/StackingBox-v0", "Gymnasium id of the environment")
+    env_id: str = param("coil/StackingBox-v1", "Gymnasium id of the environment")
     method: str = param("coil-forward", "the reward SAC optimises", choices=METHODS)
     num_objects: int | None = param(3, "objects in a coil env (None for other envs)", 2, 8, integer=True)
     object_scale: float = param(1.0, "size of the objects relative to the default (coil envs)", 0.25, 1.5)

@@ -49,7 +49,7 @@ METRIC_COLUMNS = (
 def make_env(train, num_objects: int | None = None, object_scale: float | None = None) -> gym.Env:
     """The run's environment; coil envs get their number and size of objects."""
     kwargs = {}
-    if train.env_id in coil.envs.ENV_IDS:
+    if train.env_id.startswith("coil/"):
         kwargs["num_objects"] = train.num_objects if num_objects is None else num_objects
         kwargs["object_scale"] = train.object_scale if object_scale is None else object_scale
     try:

@@ -7,14 +7,16 @@ goal pair ``(A, B)``, which is all the networks and the replay buffer rely on.
 from gymnasium.envs.registration import register, registry
 
 from coil.envs.magnetic_blocks import MagneticBlocksEnv
-from coil.envs.stacking_box import StackingBoxEnv
+from coil.envs.stacking_box import StackingBoxEnv, StackingBoxV0Env
 
-__all__ = ["StackingBoxEnv", "MagneticBlocksEnv", "ENV_IDS"]
+__all__ = ["StackingBoxEnv", "StackingBoxV0Env", "MagneticBlocksEnv", "ENV_IDS"]
 
-ENV_IDS = ("coil/StackingBox-v0", "coil/MagneticBlocks-v0")
+ENV_IDS = ("coil/StackingBox-v1", "coil/MagneticBlocks-v0")
+"""The current version of each env; ``coil/StackingBox-v0`` stays registered for older runs."""
 
 for env_id, entry_point, max_episode_steps in (
-    ("coil/StackingBox-v0", "coil.envs.stacking_box:StackingBoxEnv", 100),
+    ("coil/StackingBox-v1", "coil.envs.stacking_box:StackingBoxEnv", 100),
+    ("coil/StackingBox-v0", "coil.envs.stacking_box:StackingBoxV0Env", 100),
     ("coil/MagneticBlocks-v0", "coil.envs.magnetic_blocks:MagneticBlocksEnv", 150),
 ):
     if env_id not in registry:

@@ -24,7 +24,7 @@ def _velocity_towards(delta: np.ndarray, max_step: float) -> np.ndarray:
 
 
 def stacking_pilot(obs: dict[str, np.ndarray]) -> np.ndarray:
-    """Stack A on B in ``coil/StackingBox-v0``: fly to A, grab it, carry it against B, let go.
+    """Stack A on B in ``coil/StackingBox-v1``: fly to A, grab it, carry it against B, let go.
 
     A box met on the way is stacked on and simply carried off again. Works for boxes on the floor
     and for A at the top of a stack.
@@ -109,7 +109,7 @@ def magnetic_pilot(obs: dict[str, np.ndarray], half: float = magnetic_blocks.BLO
     return np.array([*force, torque, 1.0])
 
 
-PILOTS = {"coil/StackingBox-v0": stacking_pilot, "coil/MagneticBlocks-v0": magnetic_pilot}
+PILOTS = {"coil/StackingBox-v1": stacking_pilot, "coil/StackingBox-v0": stacking_pilot, "coil/MagneticBlocks-v0": magnetic_pilot}
 """The scripted pilot of each registered environment."""
 
 

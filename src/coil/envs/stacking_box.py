@@ -16,7 +16,7 @@ from coil.envs.base import ObjectEnv
 
 ARENA_HALF = 3.0  # the floor is [-3, 3]^2 world units
 BOX_HALF = 0.35  # half side of a box at object_scale 1.0
-AGENT_RADIUS = 0.1  # the cursor's size against the walls (it passes through boxes)
+AGENT_RADIUS = 0.1  # the cursor's body: it grabs what it overlaps (v1) and stops at the walls; it passes over boxes
 MAX_SPEED = 2.0  # cursor speed at |action| = 1, world units per second
 FPS = 10
 DT = 1.0 / FPS
@@ -62,9 +62,9 @@ class StackingBoxEnv(ObjectEnv):
     1. **Release.** If grab <= 0 a held box is let go. If it still overlaps the box it rested on
        when grabbed, it settles back on that box's top (snapped to its x, y); otherwise it lands on
        the floor with the cursor's velocity.
-    2. **Grab.** If grab > 0 and nothing is held, the topmost box whose footprint contains the
-       cursor becomes held (nothing happens if there is none). A grabbed box keeps resting on its
-       support until it is moved off it.
+    2. **Grab.** If grab > 0 and nothing is held, the topmost box that the cursor's disc
+       (radius 0.1) overlaps becomes held, the nearest one if several are level (nothing happens
+       if there is none). A grabbed box keeps resting on its support until it is moved off it.
     3. **Physics.** The cursor moves at the commanded velocity (stopped by the walls); the world
        steps by ``1 / FPS`` seconds; the held box follows the cursor at the offset it was grabbed
        with, and a cursor that carries a box stops where the box meets a wall (both then report
@@ -119,6 +119,13 @@ class StackingBoxEnv(ObjectEnv):
     ``num_objects`` (2 to 8, default 4), ``object_scale`` (scale of the box side, default 1.0, in
     [0.25, 1.5]), ``render_mode`` (``"rgb_array"`` or ``"human"``).
 
+    ## Version History
+    - v1: the cursor grabs a box that its disc overlaps, as the paper has it ("can grab an object
+      that overlaps with the agent"); the disc is the cursor's body, of the radius that already
+      stopped it at the walls, and is drawn at that size (v0 drew it 1.5 times larger).
+    - v0: the cursor grabbed only a box whose footprint contained its centre, a point, while it
+      was drawn as a disc. Kept (``StackingBoxV0Env``) so that results recorded with it rerun.
+
     ## Replay
     ``env.unwrapped.get_state()`` returns a snapshot and ``set_state(state)`` restores it, on this
     env or on another one made with the same arguments: stepping from the restored state repeats
@@ -126,6 +133,7 @@ class StackingBoxEnv(ObjectEnv):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
+    grab_radius = AGENT_RADIUS  # how far from the cursor's centre a box can be grabbed
     LABELS = LABELS  # the names of info["labels"]
     arena_half, agent_radius = ARENA_HALF, AGENT_RADIUS
     init_args = ("num_objects", "object_scale")
@@ -234,12 +242,14 @@ class StackingBoxEnv(ObjectEnv):
         self._restack()
 
     def _grab(self) -> None:
-        ax, ay, h = self._agent_xy[0], self._agent_xy[1], self.half
-        under = [i for i in range(self.num_objects) if abs(self._xy[i, 0] - ax) <= h and abs(self._xy[i, 1] - ay) <= h]
-        if not under:
+        ax, ay = self._agent_xy
+        offset = np.abs(self._xy - (ax, ay))  # per box: |dx|, |dy| from the cursor to its centre
+        gap = np.hypot(*np.maximum(offset - self.half, 0.0).T)  # from the cursor to the footprint
+        under = np.flatnonzero(gap <= self.grab_radius)
+        if not len(under):
             return
-        z = self.levels()
-        i = max(under, key=lambda k: (z[k], -k))
+        z, nearest = self.levels(), offset.max(axis=1)
+        i = int(max(under, key=lambda k: (z[k], -nearest[k], -k)))
         self._held = i
         self._held_offset = (self._xy[i, 0] - ax, self._xy[i, 1] - ay)
         self._boxes[i].active = False
@@ -415,7 +425,7 @@ class StackingBoxEnv(ObjectEnv):
         out["vel"] = validation.state_array(state, "vel", (n, 2), v)
         out["agent_xy"] = validation.state_array(state, "agent_xy", (2,), ARENA_HALF - AGENT_RADIUS + WALL_SLACK)
         out["agent_vel"] = validation.state_array(state, "agent_vel", (2,), v)
-        out["held_offset"] = validation.state_array(state, "held_offset", (2,), self.half + 1e-6)
+        out["held_offset"] = validation.state_array(state, "held_offset", (2,), self.half + self.grab_radius + 1e-6)
         support = out["support"] = validation.state_array(state, "support", (n,), n - 1, integer=True)
         held = out["held"]
         for i in range(n):  # the supports form stacks: no cycle, at most one box on each box, none on the held one
@@ -468,4 +478,11 @@ class StackingBoxEnv(ObjectEnv):
                 canvas.polygon(square + centre - 0.5 * lift, (90, 90, 90))
             canvas.polygon(square + centre, rendering.shade(base, level), outline=(30, 30, 30), width=2)
         ax, ay = self._agent_xy
-        canvas.circle(ax, ay, AGENT_RADIUS * 1.5, rendering.AGENT, width=0 if self._held >= 0 else 3)
+        canvas.circle(ax, ay, AGENT_RADIUS, rendering.AGENT, width=0 if self._held >= 0 else 3)
+
+
+class StackingBoxV0Env(StackingBoxEnv):
+    """``coil/StackingBox-v0``: as :class:`StackingBoxEnv`, but the cursor grabs only a box whose
+    footprint contains its centre (see "Version History" there)."""
+
+    grab_radius = 0.0
