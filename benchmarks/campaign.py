@@ -9,7 +9,8 @@ tree resumes every run where it stopped; a run with no checkpoint (a fresh clone
 step 0. ``--minutes`` stops every run at its last checkpoint after that long. ``--report`` only
 aggregates what exists into ``benchmarks/results/<stem>.{csv,md,png}``. The stem is the campaign's
 name, or ``<name>_x<S>`` for a campaign at ``--object-scale S`` (objects S times the env's default
-size: its own runs, table and figure).
+size: its own runs, table and figure); ``--env`` with an older version of the env (``-v0``) adds
+the version, ``<name>_v0[_x<S>]``, where the records made with it are kept.
 """
 
 from __future__ import annotations
@@ -35,11 +36,14 @@ class Campaign:
     coil_methods: tuple[str, ...] = ("coil-forward", "coil-sf")
     baselines: tuple[str, ...] = BASELINES
     object_scale: float = 1.0  # every run's --object-scale
-    upper_bounds: tuple[str, ...] = ()  # methods with privileged rewards (the simulator oracle): one seed, after every first seed
+    upper_bounds: tuple[str, ...] = ()  # methods with privileged rewards (the simulator oracle): seeded as the baselines
+
+    current_env: str | None = None  # the env's current id, when env_id is an older version (its own runs and results)
 
     @property
     def stem(self) -> str:
-        return self.name if self.object_scale == 1.0 else f"{self.name}_x{self.object_scale:g}"
+        version = "" if self.current_env in (None, self.env_id) else "_" + self.env_id.rsplit("-", 1)[1]
+        return self.name + version + ("" if self.object_scale == 1.0 else f"_x{self.object_scale:g}")
 
     @property
     def runs(self) -> Path:
@@ -50,11 +54,9 @@ class Campaign:
         jobs = []
         for n in objects:
             for seed in range(max(coil_seeds, baseline_seeds)):
-                for method in self.coil_methods + self.baselines:
+                for method in self.coil_methods + self.baselines + self.upper_bounds:
                     if seed < (coil_seeds if method in self.coil_methods else baseline_seeds):
                         jobs.append((n, method, seed))
-                if seed == 0:
-                    jobs += [(n, method, 0) for method in self.upper_bounds]
         return jobs
 
     def base(self, steps: int, eval_every: int) -> RunConfig:
@@ -64,6 +66,7 @@ class Campaign:
 
     def report(self) -> str | None:
         scale = "" if self.object_scale == 1.0 else f" --object-scale {self.object_scale:g}"
+        scale += "" if self.current_env in (None, self.env_id) else f" --env {self.env_id}"
         methods = self.coil_methods + self.baselines + self.upper_bounds  # their colours in the figure
         return write_report(self.runs, RESULTS / self.stem, self.title, f"python benchmarks/{self.name}.py{scale}", methods)
 
@@ -79,9 +82,10 @@ def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -
     parser.add_argument("--address", default=None, help="run on an existing Ray cluster (auto, or HOST:PORT), as coil sweep --address")
     parser.add_argument("--minutes", type=float, default=150.0, help="stop every run at its last checkpoint after this long")
     parser.add_argument("--object-scale", type=float, default=campaign.object_scale, help="object size relative to the env's default (its own runs and results)")
+    parser.add_argument("--env", default=campaign.env_id, help="an older version of the env (its own runs and results: the records made with it)")
     parser.add_argument("--report", action="store_true", help="only aggregate the existing runs")
     args = parser.parse_args()
-    campaign = dataclasses.replace(campaign, object_scale=args.object_scale)
+    campaign = dataclasses.replace(campaign, object_scale=args.object_scale, env_id=args.env, current_env=campaign.env_id)
     if not args.report:
         runs = grid(campaign.base(args.steps, args.eval_every), campaign.runs, campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds))
         summary = run_sweep(runs, campaign.runs / "tune", address=args.address, cpus=args.jobs, time_budget_s=60 * args.minutes)

@@ -2,7 +2,7 @@
 ``--sac-updates-per-step 0.5``, the update-to-data ratio of HER's original setup) against one per
 step, the default before, on Stacking Box with 3 objects, boxes 1.5x, 50,000 steps, 3 seeds.
 
-For COIL-Forward the baseline is the committed campaign (benchmarks/results/stacking_box_x1.5_runs/
+For COIL-Forward the baseline is the committed campaign (benchmarks/results/stacking_box_v0_x1.5_runs/
 3obj-coil-forward-s*, every setting the same but the update ratio); for other methods (COIL-SF's
 committed runs used another ``sf_gamma``) this script trains the baseline too. Runs are resumable:
 a finished run is skipped, an unfinished one resumed. Prints both, per seed, as the mean success
@@ -22,7 +22,7 @@ from pathlib import Path
 from coil.trainer import read_metrics
 
 ROOT = Path(__file__).resolve().parent
-BASELINE = ROOT.parent / "benchmarks" / "results" / "stacking_box_x1.5_runs"
+BASELINE = ROOT.parent / "benchmarks" / "results" / "stacking_box_v0_x1.5_runs"
 OUT = ROOT / "results" / "half_updates"
 STEPS, LATE = 50_000, (40_000, 45_000, 50_000)
 

@@ -29,7 +29,7 @@ PROBES = [  # (record, label in the figure); each a single seed
     ("hidden128-s1", "the defaults, layers 128 wide (--net-hidden 128), s1"),
 ]
 
-ORACLE_DEFAULTS = Path(__file__).parents[1] / "benchmarks" / "results" / "stacking_box_x1.5_runs" / "3obj-oracle-s0"  # the campaign's run, to 150,000 steps
+ORACLE_DEFAULTS = Path(__file__).parents[1] / "benchmarks" / "results" / "stacking_box_v0_x1.5_runs" / "3obj-oracle-s0"  # the campaign's run, to 150,000 steps
 ORACLE_PROBES = [  # (record, label): --method oracle --object-scale 1.5, seed 0, one option each
     ("oracle-target-entropy-6-x1.5-s0", "--sac-target-entropy -6"),
     ("oracle-hidden128-x1.5-s0", "--net-hidden 128"),

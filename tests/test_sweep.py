@@ -93,15 +93,18 @@ def test_every_config_field_is_an_option_of_coil_sweep_and_the_grid_fields_take_
 
 
 @pytest.mark.parametrize(
-    ("stem", "title", "methods"),
+    ("stem", "title", "methods", "command"),
     [
-        ("stacking_box_x1.5", "Stacking Box", ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "oracle")),
-        ("magnetic_blocks", "Magnetic Blocks", ("coil-sf", "coil-forward")),
+        (
+            "stacking_box_v0_x1.5",
+            "Stacking Box",
+            ("coil-forward", "coil-sf", "sparse-gt", "forward-curiosity", "sid", "rnd", "oracle"),
+            "python benchmarks/stacking_box.py --object-scale 1.5 --env coil/StackingBox-v0",
+        ),
+        ("magnetic_blocks", "Magnetic Blocks", ("coil-sf", "coil-forward"), "python benchmarks/magnetic_blocks.py"),
     ],
 )
-def test_the_report_of_the_committed_run_records_is_the_committed_report(tmp_path, stem, title, methods):
-    scale = " --object-scale 1.5" if stem.endswith("x1.5") else ""
-    command = f"python benchmarks/{stem.split('_x')[0]}.py{scale}"
+def test_the_report_of_the_committed_run_records_is_the_committed_report(tmp_path, stem, title, methods, command):
     table = write_report(RESULTS / f"{stem}_runs", tmp_path / stem, title, command, methods)
     assert table in (RESULTS / f"{stem}.md").read_text()
     for suffix in (".md", ".csv"):
