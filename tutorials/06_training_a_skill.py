@@ -68,12 +68,12 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # %% [markdown]
 # ## Train COIL-Forward
 #
-# Two objects (fewer is not easier here: the run stored below reached 0.22 at 40,000 steps, the
-# README's three-object main command 0.20 at 20,000). Learning takes tens of thousands of steps:
+# Two objects (fewer is not easier here: the run stored below reached 0.44 at 40,000 steps, the
+# README's three-object main command 0.22 at 20,000). Learning takes tens of thousands of steps:
 # every second step costs one gradient step of the forward model, the counterfactual reward on the
 # batch ($K = 4$ versions of B per transition) and one SAC step (half a gradient step per env step,
 # coil's default), about 15 ms per env step on one core, so the full budget of 40,000 steps per run
-# takes about 10 minutes on a 2-core CPU. Every `eval_every`
+# takes 6-10 minutes on a 2-core CPU. Every `eval_every`
 # steps the deterministic policy plays `eval_episodes` episodes with random goals; an episode
 # succeeds if A ever rests on B. The results go to `OUT/coil-forward/metrics.csv`, next to the run's
 # `config.json` and checkpoint.
@@ -176,11 +176,13 @@ plt.show()
 
 # %% [markdown]
 # What the full budget gave in the run stored in this notebook (`python tutorials/execute.py`,
-# 2026-12-18, a 2-core CPU shared with another job, 10 and 8.5 minutes): COIL-Forward reached 0.00,
-# 0.10, 0.06, 0.08, 0.12, 0.10, 0.22 and 0.22 at 5,000 ... 40,000 steps, holding A in 15-28% of the
-# steps (on three objects, docs/results.md's diagnosis of the failed episodes: the cursor mostly
-# stops just short of A). Forward-Curiosity, same budget and seed: 0.18 at its best (20,000
-# steps), 0.02 at 40,000; it grabs A (up to 42% of the steps) but rarely puts it on B. One run of each method is an anecdote: evaluations swing by 0.1-0.2 between checkpoints, and
+# 2026-12-21, `coil/StackingBox-v1`, a 2-core CPU shared with other jobs, 8.3 and 5.9 minutes):
+# COIL-Forward reached 0.00, 0.06, 0.12, 0.18, 0.20, 0.22, 0.36 and 0.44 at 5,000 ... 40,000 steps,
+# holding A in 12-30% of the steps (on three objects, docs/results.md's diagnosis of the failed
+# episodes: the cursor mostly stops short of A). Forward-Curiosity, same budget and seed: 0.18 at
+# its best (35,000 and 40,000 steps), 0.02-0.06 before; it grabs A (up to 33% of the steps) but
+# rarely puts it on B. One run of each method is an anecdote: evaluations swing by 0.1-0.2 between
+# checkpoints, and
 # seeds differ.
 # The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
 # objects with several seeds; its committed figure, if you have the repository:
