@@ -85,6 +85,8 @@ def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -
     parser.add_argument("--env", default=campaign.env_id, help="an older version of the env (its own runs and results: the records made with it)")
     parser.add_argument("--report", action="store_true", help="only aggregate the existing runs")
     args = parser.parse_args()
+    if args.env.rsplit("-v", 1)[0] != campaign.env_id.rsplit("-v", 1)[0]:
+        parser.error(f"--env must be a version of {campaign.env_id.rsplit('-v', 1)[0]}, got {args.env!r}")
     campaign = dataclasses.replace(campaign, object_scale=args.object_scale, env_id=args.env, current_env=campaign.env_id)
     if not args.report:
         runs = grid(campaign.base(args.steps, args.eval_every), campaign.runs, campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds))

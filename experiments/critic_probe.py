@@ -36,7 +36,8 @@ def mlp_with_layernorm(in_dim: int, hidden: int, out_dim: int, layers: int) -> n
 
 class LayerNormCritic(coil.nets.TwinCritic):
     def __init__(self, encoder: nn.Module, action_dim: int, config):
-        super().__init__(encoder, action_dim, config)
+        nn.Module.__init__(self)  # not TwinCritic's: the same random draws as its heads, in the same order
+        self.encoder = encoder
         self.q1 = mlp_with_layernorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
         self.q2 = mlp_with_layernorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
 

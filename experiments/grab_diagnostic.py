@@ -2,18 +2,19 @@
 
 The simulator oracle (the exact counterfactual reward, so nothing here depends on a learned reward)
 is trained on Stacking Box with 2 boxes that start side by side (their footprints 0.05 to 0.5
-apart), so that an episode is mostly "fly to A and grab it" and a run shows the parking of the
-3-object campaign in minutes: 15,000 steps take about 6 minutes on one core. For each run it
+apart along one axis), so that an episode is mostly "fly to A and grab it" and a run shows the
+parking of the 3-object campaign in minutes: 15,000 steps take about 2 minutes on one core. For each run it
 reports, from its final checkpoint:
 
 - the success rate on 200 fresh episodes (first seed 50,000: layouts training never evaluated on),
   with the mean action and with sampled actions;
 - how the deterministic policy's failures fail: episodes that never pick A up, by the cursor's
-  distance from A's footprint at the end (within grab reach, 0.1-0.5, farther), and how many of
+  distance from A's footprint at the end (within the env's grab reach: 0.1 for v1, on the
+  footprint for v0; beside A, up to 0.5; farther), and how many of
   those within reach had the grab output off for their last 20 steps (sitting on A, not grabbing);
   of all failures, those that moved B (grabbed it, or put it on A) and those that end at a wall;
 - the critic's aim: the cursor is put down, holding nothing, at 8 random offsets from A in each of
-  40 fresh layouts; the angle between the direction to A and (a) the actor's mean velocity,
+  40 fresh layouts (none within 0.1 of A's footprint, where grabbing, not the direction, matters); the angle between the direction to A and (a) the actor's mean velocity,
   (b) the best of 16 full-speed directions by the critics' min Q (grab as the actor has it), per
   band of distance from A's centre. 0 degrees is a policy that heads straight for A. Also the
   angle between the best directions of the two critic heads alone: how much of the aim is noise.
@@ -47,7 +48,8 @@ OUT = Path(__file__).resolve().parent / "results" / "grab_diagnostic"
 FRESH_SEED, EPISODES, AIM_LAYOUTS, AIM_OFFSETS = 50_000, 200, 40, 8
 PAIR_GAP = (sb.LAYOUT_MARGIN, 0.5)  # how far apart the two footprints start
 BANDS = ((0.35, 0.6), (0.6, 0.85), (0.85, 1.5), (1.5, 3.0))  # cursor to A's centre, world units
-IN_REACH, NEAR = 0.1, 0.5  # the failure classes' distances from A's footprint
+NEAR = 0.5  # the failure classes' distance from A's footprint beyond grab reach
+AIM_CLEARANCE = sb.AGENT_RADIUS  # critic_aim probes no closer to A's footprint than this
 
 
 def side_by_side(env_class):
@@ -89,7 +91,7 @@ def failures(agent, env, episodes: int) -> dict:
     """How the deterministic policy's failed episodes fail: those that never pick A up, by where
     the cursor ends; and, over all failures, those that moved B (grabbed it, or put it on A: the
     goal reversed) and those that end at a wall."""
-    ends = dict.fromkeys(("within reach", "0.1-0.5", "farther", "within reach, grab off for 20 steps", "failed", "moved B", "at a wall"), 0)
+    ends = dict.fromkeys(("within reach", "beside", "farther", "within reach, grab off for 20 steps", "failed", "moved B", "at a wall"), 0)
     for k in range(episodes):
         obs, _ = env.reset(seed=FRESH_SEED + k)
         a, b = (int(g) for g in obs["goal"])
@@ -110,11 +112,16 @@ def failures(agent, env, episodes: int) -> dict:
         ends["at a wall"] += int(np.abs(obs["agent"][:2]).max() > sb.ARENA_HALF - 0.15)
         if picked:
             continue
-        gap = float(np.hypot(*np.maximum(np.abs(obs["objects"][a, :2] - obs["agent"][:2]) - env.unwrapped.half, 0.0)))
-        where = "within reach" if gap <= IN_REACH else "0.1-0.5" if gap <= NEAR else "farther"
+        gap = footprint_gap(obs["agent"][:2], obs["objects"][a, :2], env.unwrapped.half)
+        where = "within reach" if gap <= env.unwrapped.grab_radius + 1e-6 else "beside" if gap <= NEAR else "farther"
         ends[where] += 1
         ends["within reach, grab off for 20 steps"] += int(where == "within reach" and max(grabs[-20:]) <= 0.0)
     return ends
+
+
+def footprint_gap(point, centre, half: float) -> float:
+    """Distance from ``point`` to the square footprint of half side ``half`` around ``centre``."""
+    return float(np.hypot(*np.maximum(np.abs(np.asarray(centre) - np.asarray(point)) - half, 0.0)))
 
 
 def angle(u: np.ndarray, v: np.ndarray) -> float:
@@ -136,13 +143,13 @@ def critic_aim(agent, env, rng: np.random.Generator) -> dict:
         for _ in range(AIM_OFFSETS):
             band = BANDS[rng.integers(len(BANDS))]
             offset = rng.uniform(*band) * np.array([np.cos(t := rng.uniform(0, 2 * np.pi)), np.sin(t)])
-            if np.any(np.abs(xy[a] + offset) > lim):
+            if np.any(np.abs(xy[a] + offset) > lim) or footprint_gap(xy[a] + offset, xy[a], env.unwrapped.half) <= AIM_CLEARANCE:
                 continue
             obs, _ = env.reset(seed=0, options={"goal": goal, "layout": {"objects": xy, "agent": xy[a] + offset}})
             to_a = -offset
             action = agent.act(obs, deterministic=True)
             tensors = agent.obs_to_tensors([obs] * len(directions))
-            candidates = torch.as_tensor(np.column_stack([directions, np.full(len(directions), action[2])]), dtype=torch.float32)
+            candidates = torch.as_tensor(np.column_stack([directions, np.full(len(directions), action[2])]), dtype=torch.float32, device=agent.device)
             q1, q2 = agent.critic(tensors, agent.to_unit_action(candidates))
             best = directions[int(torch.minimum(q1, q2).argmax())]
             errors[band][0].append(angle(action[:2], to_a))
@@ -173,7 +180,7 @@ def table(tag: str) -> str:
     for path in sorted((OUT / tag).glob("*/result.json")):
         groups.setdefault(path.parent.name.rsplit("-s", 1)[0], []).append(json.loads(path.read_text()))
     lines = [
-        f"{tag}: env | seeds | deterministic | sampled | never picked up A, ending: within reach / 0.1-0.5 / farther | "
+        f"{tag}: env | seeds | deterministic | sampled | never picked up A, ending: within reach / beside (to 0.5) / farther | "
         "failures that moved B / ended at a wall | aim of actor / critic / head 1 against head 2, by band (deg)"
     ]
     for env, results in groups.items():
@@ -184,7 +191,7 @@ def table(tag: str) -> str:
         per_seed = " ".join(f"{r['deterministic']:.3f}" for r in results)
         lines.append(
             f"{env} | {len(results)} | {mean('deterministic'):.3f} ({per_seed}) | {mean('sampled'):.3f} | "
-            f"{fails['within reach']} / {fails['0.1-0.5']} / {fails['farther']} ({fails['within reach, grab off for 20 steps']} with grab off) | "
+            f"{fails['within reach']} / {fails['beside']} / {fails['farther']} ({fails['within reach, grab off for 20 steps']} with grab off) | "
             f"{fails['moved B']} / {fails['at a wall']} of {fails['failed']} | {aim}"
         )
     return "\n".join(lines)

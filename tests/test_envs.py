@@ -14,7 +14,9 @@ from gymnasium.utils.env_checker import check_env
 
 import coil
 
-ENV_IDS = coil.ENV_IDS
+ENV_IDS = coil.ENV_IDS + ("coil/StackingBox-v0",)  # v0 stays registered for the records made with it
+V0_IS_OUT_OF_DATE = "ignore:.*The environment coil/StackingBox-v0 is out of date:DeprecationWarning"
+pytestmark = pytest.mark.filterwarnings(V0_IS_OUT_OF_DATE)
 
 
 def rollout_actions(env, steps: int, seed: int) -> list[np.ndarray]:

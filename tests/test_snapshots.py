@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import signal
+import warnings
 from contextlib import contextmanager
 
 import gymnasium as gym
@@ -17,6 +18,9 @@ from hypothesis import strategies as st
 import coil  # noqa: F401
 from coil.envs import ENV_IDS
 from coil.envs.pilots import pilot_for
+
+ENV_IDS = ENV_IDS + ("coil/StackingBox-v0",)  # v0 stays registered for the records made with it
+pytestmark = pytest.mark.filterwarnings("ignore:.*The environment coil/StackingBox-v0 is out of date:DeprecationWarning")
 
 
 @contextmanager
@@ -50,7 +54,9 @@ def played_states(env_id: str, steps: int = 400, seed: int = 0) -> tuple[gym.Env
     return env, states
 
 
-ENVS = {env_id: played_states(env_id) for env_id in ENV_IDS}
+with warnings.catch_warnings():  # made at import, outside the marks' reach
+    warnings.filterwarnings("ignore", ".*The environment coil/StackingBox-v0 is out of date", DeprecationWarning)
+    ENVS = {env_id: played_states(env_id) for env_id in ENV_IDS}
 
 
 def same(a: dict, b: dict) -> bool:

@@ -97,10 +97,19 @@ def test_a_box_grabbed_at_the_edge_of_reach_snapshots_and_replays():
 
 
 @pytest.mark.parametrize("x, nearer", [(0.36, 0), (0.40, 1)])
-def test_of_two_boxes_within_reach_the_grab_takes_the_one_whose_centre_is_nearer(x, nearer):
+def test_of_two_level_boxes_within_reach_the_grab_takes_the_one_whose_centre_is_nearer(x, nearer):
     env, _, _ = make([[0.0, 0.0], [0.75, 0.0]], agent=[x, 0.0])
     _, _, _, _, info = env.step(act(grab=1.0))
     assert info["held"] == nearer
+
+
+def test_a_snapshot_whose_held_box_is_out_of_reach_is_refused():
+    env, _, _ = make([[0.0, 0.0], [2.0, 2.0]], agent=[0.42, 0.42])
+    env.step(act(grab=1.0))
+    state = env.get_state()
+    state["held_offset"] = (-0.449, -0.449)  # each axis within half + 0.1, the corner 0.14 away
+    with pytest.raises(ValueError, match="held_offset"):
+        env.set_state(state)
 
 
 def test_stacking_box_v0_is_still_registered_and_gymnasium_says_it_is_out_of_date():

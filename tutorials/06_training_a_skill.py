@@ -178,8 +178,8 @@ plt.show()
 # What the full budget gave in the run stored in this notebook (`python tutorials/execute.py`,
 # 2026-12-21, `coil/StackingBox-v1`, a 2-core CPU shared with other jobs, 8.3 and 5.9 minutes):
 # COIL-Forward reached 0.00, 0.06, 0.12, 0.18, 0.20, 0.22, 0.36 and 0.44 at 5,000 ... 40,000 steps,
-# holding A in 12-30% of the steps (on three objects, docs/results.md's diagnosis of the failed
-# episodes: the cursor mostly stops short of A). Forward-Curiosity, same budget and seed: 0.18 at
+# holding A in 12-30% of the steps (docs/results.md sorts the failed episodes of such runs: most
+# never pick A up). Forward-Curiosity, same budget and seed: 0.18 at
 # its best (35,000 and 40,000 steps), 0.02-0.06 before; it grabs A (up to 33% of the steps) but
 # rarely puts it on B. One run of each method is an anecdote: evaluations swing by 0.1-0.2 between
 # checkpoints, and

@@ -40,7 +40,7 @@ class StackingBoxEnv(ObjectEnv):
     ## Description
     A top-down square arena ``[-3, 3]^2`` (world units) holds ``num_objects`` equal square boxes
     and a cursor. The cursor flies over the boxes (it never collides with them) and can grab the
-    topmost box under it. A held box is lifted and moves with the cursor; when it is moved against
+    topmost box that its disc (radius 0.1) overlaps. A held box is lifted and moves with the cursor; when it is moved against
     another box it is placed on top of that box's stack, within the same transition, and let go.
     Box heights are integer levels (0 on the floor). Boxes on the floor are Box2D bodies that
     collide with each other and the walls; a box released on the floor keeps the cursor's
@@ -63,8 +63,8 @@ class StackingBoxEnv(ObjectEnv):
        when grabbed, it settles back on that box's top (snapped to its x, y); otherwise it lands on
        the floor with the cursor's velocity.
     2. **Grab.** If grab > 0 and nothing is held, the topmost box that the cursor's disc
-       (radius 0.1) overlaps becomes held, the nearest one if several are level (nothing happens
-       if there is none). A grabbed box keeps resting on its support until it is moved off it.
+       (radius 0.1) overlaps becomes held; of several at the same level, the one whose centre is
+       nearest by max(|dx|, |dy|) (nothing happens if there is none). A grabbed box keeps resting on its support until it is moved off it.
     3. **Physics.** The cursor moves at the commanded velocity (stopped by the walls); the world
        steps by ``1 / FPS`` seconds; the held box follows the cursor at the offset it was grabbed
        with, and a cursor that carries a box stops where the box meets a wall (both then report
@@ -122,14 +122,15 @@ class StackingBoxEnv(ObjectEnv):
     ## Version History
     - v1: the cursor grabs a box that its disc overlaps, as the paper has it ("can grab an object
       that overlaps with the agent"); the disc is the cursor's body, of the radius that already
-      stopped it at the walls, and is drawn at that size (v0 drew it 1.5 times larger).
+      stopped it at the walls, and is drawn at that size (v0 drew it 1.5 times larger; its class
+      now draws the same disc).
     - v0: the cursor grabbed only a box whose footprint contained its centre, a point, while it
       was drawn as a disc. Kept (``StackingBoxV0Env``) so that results recorded with it rerun.
 
     ## Replay
     ``env.unwrapped.get_state()`` returns a snapshot and ``set_state(state)`` restores it, on this
-    env or on another one made with the same arguments: stepping from the restored state repeats
-    the original's observations.
+    env or on another one of the same version made with the same arguments: stepping from the
+    restored state repeats the original's observations.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
@@ -425,7 +426,9 @@ class StackingBoxEnv(ObjectEnv):
         out["vel"] = validation.state_array(state, "vel", (n, 2), v)
         out["agent_xy"] = validation.state_array(state, "agent_xy", (2,), ARENA_HALF - AGENT_RADIUS + WALL_SLACK)
         out["agent_vel"] = validation.state_array(state, "agent_vel", (2,), v)
-        out["held_offset"] = validation.state_array(state, "held_offset", (2,), self.half + self.grab_radius + 1e-6)
+        out["held_offset"] = offset = validation.state_array(state, "held_offset", (2,), self.half + self.grab_radius + 1e-6)
+        if out["held"] >= 0 and np.hypot(*np.maximum(np.abs(offset) - self.half, 0.0)) > self.grab_radius + 1e-6:
+            raise ValueError(f"state['held_offset'] {offset.tolist()} puts the held box out of the cursor's reach ({self.grab_radius})")
         support = out["support"] = validation.state_array(state, "support", (n,), n - 1, integer=True)
         held = out["held"]
         for i in range(n):  # the supports form stacks: no cycle, at most one box on each box, none on the held one
