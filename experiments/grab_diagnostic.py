@@ -83,7 +83,10 @@ def run_config(version: str, seed: int, steps: int, overrides: list[str], out: P
         section, _, name = key.partition(".")
         if section not in sections or name not in sections[section]:
             raise SystemExit(f"--set {item}: no config field {key!r}")
-        sections[section][name] = json.loads(value) if value not in ("true", "false") else value == "true"
+        try:
+            sections[section][name] = json.loads(value)  # numbers, true / false, null
+        except json.JSONDecodeError:
+            sections[section][name] = value  # a choice such as gaussian
     return RunConfig.from_dict(sections)
 
 
