@@ -7,8 +7,11 @@ probes change how noisy a critic head is:
 
 - ``layernorm``: a LayerNorm after every hidden layer of both critic heads (as RLPD, Ball et al.
   2023, whose critics keep stable at high update ratios with it).
+- ``crossq``: CrossQ's critics (Bhatt et al. 2024): a BatchNorm after every hidden layer of both
+  heads, no target network, (s, a) and (s', a') normalised together in one pass; the other
+  settings stay coil's (CrossQ's own also widen the critics and change Adam's momentum).
 
-Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``)::
+Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``, or ``--tag``'s)::
 
     python experiments/critic_probe.py layernorm --env v1 --seeds 0 1
 """
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import sys
 
+import torch
 from torch import nn
 
 import coil.nets
@@ -42,15 +46,63 @@ class LayerNormCritic(coil.nets.TwinCritic):
         self.q2 = mlp_with_layernorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
 
 
-PROBES = {"layernorm": LayerNormCritic}
+def mlp_with_batchnorm(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
+    """``coil.nets.mlp`` with a BatchNorm before each ReLU (CrossQ's critics; plain BatchNorm here,
+    where CrossQ uses Batch Renormalization)."""
+    mods, d = [], in_dim
+    for _ in range(layers):
+        mods += [nn.Linear(d, hidden), nn.BatchNorm1d(hidden, momentum=0.01), nn.ReLU()]
+        d = hidden
+    mods.append(nn.Linear(d, out_dim))
+    return nn.Sequential(*mods)
+
+
+class BatchNormCritic(coil.nets.TwinCritic):
+    def __init__(self, encoder: nn.Module, action_dim: int, config):
+        nn.Module.__init__(self)
+        self.encoder = encoder
+        self.q1 = mlp_with_batchnorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+        self.q2 = mlp_with_batchnorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+
+
+def crossq_loss_q(ac, batch, reward: torch.Tensor):
+    """CrossQ (Bhatt et al. 2024): no target network; (s, a) and (s', a') go through the critics in
+    one batch, so that their normalisation sees both, and the target is that pass's Q(s', a')."""
+    alpha, gamma, n = ac.alpha, ac.config.gamma, batch.action.shape[0]
+    with torch.no_grad():
+        a_next, logp_next = ac.actor(ac.critic.encoder(batch.next_obs), generator=ac.generator)  # (B, A), (B,)
+    both = type(batch.obs)(*(torch.cat([now, nxt]) for now, nxt in zip(batch.obs, batch.next_obs)))
+    features = ac.critic.encoder(both)  # (2B, F)
+    q1, q2 = ac.critic.heads(features, torch.cat([batch.action, a_next]))  # (2B,) each
+    with torch.no_grad():
+        target = reward + gamma * (1.0 - batch.done) * (torch.min(q1[n:], q2[n:]) - alpha * logp_next)
+    loss = (0.5 * (q1[:n] - target) ** 2 + 0.5 * (q2[:n] - target) ** 2).mean()
+    return loss, features[:n].detach(), {"q1": q1[:n].detach().mean(), "q_target": target.mean()}
+
+
+def crossq_loss_pi(ac, features: torch.Tensor):
+    """The actor's loss with the critics' running normalisation statistics (as CrossQ does)."""
+    ac.critic.eval()
+    try:
+        return PLAIN_LOSS_PI(ac, features)
+    finally:
+        ac.critic.train()
+
+
+PLAIN_LOSS_PI = coil.sac.compute_loss_pi
+PROBES = {"layernorm": (LayerNormCritic, {}), "crossq": (BatchNormCritic, {"compute_loss_q": crossq_loss_q, "compute_loss_pi": crossq_loss_pi})}
 
 
 def main() -> None:
     if len(sys.argv) < 2 or sys.argv[1] not in PROBES:
         raise SystemExit(f"usage: critic_probe.py PROBE [grab_diagnostic options]; PROBE one of {sorted(PROBES)}")
     probe = sys.argv.pop(1)
-    coil.sac.TwinCritic = PROBES[probe]  # what SAC builds its critic from
-    sys.argv += ["--tag", probe]
+    critic, losses = PROBES[probe]
+    coil.sac.TwinCritic = critic  # what SAC builds its critic from
+    for name, loss in losses.items():
+        setattr(coil.sac, name, loss)  # what SAC.update calls
+    if "--tag" not in sys.argv:
+        sys.argv += ["--tag", probe]
     grab_diagnostic.main()
 
 

@@ -136,6 +136,7 @@ def angle(u: np.ndarray, v: np.ndarray) -> float:
 def critic_aim(agent, env, rng: np.random.Generator) -> dict:
     """Mean angle (degrees) off the direction to A of the actor's velocity and of the critic's best
     full-speed direction, per band of distance from A, with the cursor holding nothing."""
+    agent.critic.eval()  # normalisation layers, where a probe has them, use their running statistics
     directions = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16, endpoint=False)), np.sin(np.linspace(0, 2 * np.pi, 16, endpoint=False))], 1)
     errors = {band: ([], [], []) for band in BANDS}
     lim = sb.ARENA_HALF - sb.AGENT_RADIUS
