@@ -68,7 +68,7 @@ class Campaign:
         scale = "" if self.object_scale == 1.0 else f" --object-scale {self.object_scale:g}"
         scale += "" if self.current_env in (None, self.env_id) else f" --env {self.env_id}"
         methods = self.coil_methods + self.baselines + self.upper_bounds  # their colours in the figure
-        return write_report(self.runs, RESULTS / self.stem, self.title, f"python benchmarks/{self.name}.py{scale}", methods)
+        return write_report(self.runs, RESULTS / self.stem, self.title, f"python benchmarks/{self.name}.py{scale}", methods, fresh=True)
 
 
 def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+import coil.sweep
 from coil.cli import main
 from coil.config import NetConfig, RunConfig, SACConfig, TrainConfig
 from coil.sweep import grid, grid_points, last_step, status, write_report
@@ -59,6 +60,21 @@ def test_a_sweep_skips_finished_runs_resumes_unfinished_ones_and_refuses_another
     other = dataclasses.replace(config, sac=dataclasses.replace(config.sac, gamma=0.9))
     with pytest.raises(ValueError, match=r"another config \(sac.gamma is 0.95 there, 0.9 here\)"):
         status(other)
+
+
+def test_fresh_success_evaluates_a_finished_run_on_unused_seeds_once_and_keeps_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(coil.sweep, "FRESH_EPISODES", 3)
+    config = grid(tiny_base(steps=100), tmp_path, grid_points(["coil-forward"], [0], [3]))["3obj-coil-forward-s0"]
+    train(config)
+    run = Path(config.train.out)
+    scores = coil.sweep.fresh_success(run)
+    cached = json.loads((run / "eval_fresh.json").read_text())
+    assert (cached["step"], cached["episodes"], cached["first_seed"]) == (100, 3, 50_000)
+    assert scores == (cached["deterministic"], cached["sampled"]) and all(0.0 <= s <= 1.0 for s in scores)
+    (run / CHECKPOINT).unlink()
+    assert coil.sweep.fresh_success(run) == scores  # read back, not evaluated again
+    (run / "eval_fresh.json").unlink()
+    assert coil.sweep.fresh_success(run) is None  # nothing to evaluate: the report shows "-"
 
 
 def one_line_error(capsys, code: int) -> str:
@@ -105,7 +121,7 @@ def test_every_config_field_is_an_option_of_coil_sweep_and_the_grid_fields_take_
     ],
 )
 def test_the_report_of_the_committed_run_records_is_the_committed_report(tmp_path, stem, title, methods, command):
-    table = write_report(RESULTS / f"{stem}_runs", tmp_path / stem, title, command, methods)
+    table = write_report(RESULTS / f"{stem}_runs", tmp_path / stem, title, command, methods, fresh=True)
     assert table in (RESULTS / f"{stem}.md").read_text()
     for suffix in (".md", ".csv"):
         assert (tmp_path / f"{stem}{suffix}").read_text() == (RESULTS / f"{stem}{suffix}").read_text()

@@ -33,6 +33,8 @@ log = logging.getLogger(__name__)
 
 RAY_TEMP = Path(tempfile.gettempdir()) / "coil-ray"  # Ray's sockets and logs; short, as a socket path has at most 107 bytes
 SAMPLED = "eval_stochastic.json"  # a finished run's last checkpoint evaluated with sampled actions
+FRESH = "eval_fresh.json"  # ... and on FRESH_EPISODES episodes that training never evaluated on, both policies
+FRESH_EPISODES, FRESH_SEED = 200, 50_000
 FREE_FIELDS = (("train", "steps"), ("train", "out"))  # what a resumed run may change (see coil.trainer.open_run)
 
 
@@ -205,11 +207,29 @@ def sampled_success(run_dir: Path) -> float:
     return cached["success_rate"]
 
 
-def write_report(runs_dir: Path, stem: Path, title: str, command: str, methods=METHODS) -> str | None:
+def fresh_success(run_dir: Path) -> tuple[float, float] | None:
+    """A finished run's final success rate on ``FRESH_EPISODES`` episodes from seeds that training
+    never used (``coil eval --episodes 200 --first-seed 50000``), deterministic and sampled,
+    cached as ``eval_fresh.json``; None where the checkpoint is gone and nothing is cached."""
+    run_dir = Path(run_dir)
+    cache, steps = run_dir / FRESH, read_config(run_dir).train.steps
+    cached = json.loads(cache.read_text()) if cache.exists() else None
+    if cached is None or cached["step"] != steps:
+        if not (run_dir / CHECKPOINT).exists():
+            return None
+        records = {policy: evaluate_run(run_dir, FRESH_EPISODES, policy == "deterministic", first_seed=FRESH_SEED) for policy in ("deterministic", "sampled")}
+        cached = {"run": run_dir.name, "step": records["sampled"]["step"], "episodes": FRESH_EPISODES, "first_seed": FRESH_SEED}
+        cached.update({policy: record["success_rate"] for policy, record in records.items()})
+        cache.write_text(json.dumps(cached, indent=2) + "\n")
+    return cached["deterministic"], cached["sampled"]
+
+
+def write_report(runs_dir: Path, stem: Path, title: str, command: str, methods=METHODS, fresh: bool = False) -> str | None:
     """Aggregate every run in ``runs_dir`` into ``<stem>.csv`` (every evaluation), ``<stem>.md``
     (per number of objects and method: seeds finished, seeds under way, final, best and
     sampled-action success) and ``<stem>.png`` (:func:`coil.plots.plot_sweep`; ``methods`` fixes the
-    colours). ``command`` is what produced it. Returns the table, or None if there are no runs yet."""
+    colours). ``command`` is what produced it; ``fresh`` adds the final checkpoints on 200 episodes
+    training never used (:func:`fresh_success`). Returns the table, or None if there are no runs yet."""
     paths = sorted(p for p in Path(runs_dir).glob("*obj-*-s*") if (p / METRICS).exists())
     runs = {path: (read_config(path).train, read_metrics(path)) for path in paths}  # each metrics.csv read once
     rows = [evaluation_row(config, r) for config, metrics in runs.values() for r in metrics]
@@ -217,14 +237,16 @@ def write_report(runs_dir: Path, stem: Path, title: str, command: str, methods=M
         return None
     stem = Path(stem)
     write_csv(rows, stem.parent / f"{stem.name}.csv")
-    table = summary_table(runs)
+    table = summary_table(runs, fresh)
     scales = {config.object_scale for config, _ in runs.values()}
     size = f", objects {scales.pop():g} times the default size" if scales != {1.0} and len(scales) == 1 else ""
     episodes = max(config.eval_episodes for config, _ in runs.values())
     stem.parent.joinpath(f"{stem.name}.md").write_text(
         f"{title}{size}, evaluation success rate ({episodes} episode{'s' * (episodes != 1)}, deterministic policy, random goals);\n"
         "success columns over the finished seeds (their last evaluation, their best one, and the last checkpoint evaluated\n"
-        "with actions sampled from the policy); seeds still training show their latest evaluation.\n"
+        "with actions sampled from the policy"
+        + (f", then on {FRESH_EPISODES} episodes from seeds training never used, deterministic / sampled" if fresh else "")
+        + "); seeds still training show their latest evaluation.\n"
         f"Produced by `{command}`.\n\n{table}\n"
     )
     plot_sweep(runs, stem.parent / f"{stem.name}.png", title, methods)
@@ -245,16 +267,17 @@ def evaluation_row(config: TrainConfig, r: dict[str, float]) -> dict:
     }
 
 
-def summary_table(runs: dict[Path, tuple[TrainConfig, list[dict]]]) -> str:
+def summary_table(runs: dict[Path, tuple[TrainConfig, list[dict]]], fresh: bool = False) -> str:
     """The report's Markdown table: a row per (objects, method) over its runs with an evaluation
-    (``runs``: each run's train config and evaluations)."""
+    (``runs``: each run's train config and evaluations); ``fresh``: with the fresh-episode column."""
     groups = defaultdict(list)  # (objects, method) -> [(config, run directory, success rates, last step)]
     for path, (config, metrics) in runs.items():
         if metrics:
             groups[(config.num_objects, config.method)].append((config, path, [r["success_rate"] for r in metrics], int(metrics[-1]["step"])))
     lines = [
-        "| objects | method | seeds finished | under way (seed: step, success) | final success (mean, min-max) | best success (mean) | final, sampled actions |",
-        "|---|---|---|---|---|---|---|",
+        "| objects | method | seeds finished | under way (seed: step, success) | final success (mean, min-max) | best success (mean) | final, sampled actions |"
+        + (f" final, {FRESH_EPISODES} fresh episodes: deterministic (min-max) / sampled |" if fresh else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if fresh else ""),
     ]
     for (n, method), members in sorted(groups.items(), key=lambda item: (item[0][0] or 0, item[0][1])):
         done = [(path, curve) for config, path, curve, step in members if step >= config.steps]
@@ -264,5 +287,10 @@ def summary_table(runs: dict[Path, tuple[TrainConfig, list[dict]]]) -> str:
         final = f"{np.mean(finals):.2f} ({min(finals):.2f}-{max(finals):.2f})" if done else "-"
         best = f"{np.mean(bests):.2f}" if done else "-"
         mean_sampled = f"{np.mean(sampled):.2f}" if sampled else "-"
-        lines.append(f"| {n} | {method} | {len(done)} | {running} | {final} | {best} | {mean_sampled} |")
+        line = f"| {n} | {method} | {len(done)} | {running} | {final} | {best} | {mean_sampled} |"
+        if fresh:
+            scores = [f for f in (fresh_success(path) for path, _ in done) if f is not None]
+            det = [f[0] for f in scores]
+            line += f" {np.mean(det):.3f} ({min(det):.3f}-{max(det):.3f}) / {np.mean([f[1] for f in scores]):.3f} |" if scores else " - |"
+        lines.append(line)
     return "\n".join(lines)
