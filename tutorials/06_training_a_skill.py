@@ -176,7 +176,7 @@ plt.show()
 
 # %% [markdown]
 # What the full budget gave in the run stored in this notebook (`python tutorials/execute.py`,
-# 2026-12-21, `coil/StackingBox-v1`, a 2-core CPU shared with other jobs, 8.3 and 5.9 minutes):
+# 2026-12-21, `coil/StackingBox-v1`, a 2-core CPU shared with other jobs, 7.3 and 5.3 minutes):
 # COIL-Forward reached 0.00, 0.06, 0.12, 0.18, 0.20, 0.22, 0.36 and 0.44 at 5,000 ... 40,000 steps,
 # holding A in 12-30% of the steps (docs/results.md sorts the failed episodes of such runs: most
 # never pick A up). Forward-Curiosity, same budget and seed: 0.18 at
