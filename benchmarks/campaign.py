@@ -41,8 +41,12 @@ class Campaign:
     current_env: str | None = None  # the env's current id, when env_id is an older version (its own runs and results)
 
     @property
+    def older_version(self) -> bool:
+        return self.current_env not in (None, self.env_id)
+
+    @property
     def stem(self) -> str:
-        version = "" if self.current_env in (None, self.env_id) else "_" + self.env_id.rsplit("-", 1)[1]
+        version = "_" + self.env_id.rsplit("-", 1)[1] if self.older_version else ""
         return self.name + version + ("" if self.object_scale == 1.0 else f"_x{self.object_scale:g}")
 
     @property
@@ -66,7 +70,7 @@ class Campaign:
 
     def report(self) -> str | None:
         scale = "" if self.object_scale == 1.0 else f" --object-scale {self.object_scale:g}"
-        scale += "" if self.current_env in (None, self.env_id) else f" --env {self.env_id}"
+        scale += f" --env {self.env_id}" if self.older_version else ""
         methods = self.coil_methods + self.baselines + self.upper_bounds  # their colours in the figure
         return write_report(self.runs, RESULTS / self.stem, self.title, f"python benchmarks/{self.name}.py{scale}", methods, fresh=True)
 

@@ -28,41 +28,26 @@ import coil.sac
 import grab_diagnostic
 
 
-def mlp_with_layernorm(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
-    """``coil.nets.mlp`` with a LayerNorm before each ReLU."""
-    mods, d = [], in_dim
-    for _ in range(layers):
-        mods += [nn.Linear(d, hidden), nn.LayerNorm(hidden), nn.ReLU()]
-        d = hidden
-    mods.append(nn.Linear(d, out_dim))
+def normed(head: nn.Sequential, norm) -> nn.Sequential:
+    """``head`` (a ``coil.nets.mlp``) with ``norm(width)`` after each hidden Linear, before its ReLU."""
+    mods = []
+    for module in head:
+        mods.append(module)
+        if isinstance(module, nn.Linear) and module is not head[-1]:
+            mods.append(norm(module.out_features))
     return nn.Sequential(*mods)
 
 
-class LayerNormCritic(coil.nets.TwinCritic):
-    def __init__(self, encoder: nn.Module, action_dim: int, config):
-        nn.Module.__init__(self)  # not TwinCritic's: the same random draws as its heads, in the same order
-        self.encoder = encoder
-        self.q1 = mlp_with_layernorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-        self.q2 = mlp_with_layernorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+def normed_critic(norm) -> type:
+    """coil's twin critic with ``norm`` in both heads. Its weights start as the baseline's under the
+    same seed: the heads are built as coil builds them, and the norms draw no random numbers."""
 
+    class NormedCritic(coil.nets.TwinCritic):
+        def __init__(self, encoder: nn.Module, action_dim: int, config):
+            super().__init__(encoder, action_dim, config)
+            self.q1, self.q2 = normed(self.q1, norm), normed(self.q2, norm)
 
-def mlp_with_batchnorm(in_dim: int, hidden: int, out_dim: int, layers: int) -> nn.Sequential:
-    """``coil.nets.mlp`` with a BatchNorm before each ReLU (CrossQ's critics; plain BatchNorm here,
-    where CrossQ uses Batch Renormalization)."""
-    mods, d = [], in_dim
-    for _ in range(layers):
-        mods += [nn.Linear(d, hidden), nn.BatchNorm1d(hidden, momentum=0.01), nn.ReLU()]
-        d = hidden
-    mods.append(nn.Linear(d, out_dim))
-    return nn.Sequential(*mods)
-
-
-class BatchNormCritic(coil.nets.TwinCritic):
-    def __init__(self, encoder: nn.Module, action_dim: int, config):
-        nn.Module.__init__(self)
-        self.encoder = encoder
-        self.q1 = mlp_with_batchnorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-        self.q2 = mlp_with_batchnorm(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+    return NormedCritic
 
 
 def crossq_loss_q(ac, batch, reward: torch.Tensor):
@@ -90,7 +75,11 @@ def crossq_loss_pi(ac, features: torch.Tensor):
 
 
 PLAIN_LOSS_PI = coil.sac.compute_loss_pi
-PROBES = {"layernorm": (LayerNormCritic, {}), "crossq": (BatchNormCritic, {"compute_loss_q": crossq_loss_q, "compute_loss_pi": crossq_loss_pi})}
+PROBES = {
+    "layernorm": (normed_critic(nn.LayerNorm), {}),
+    # CrossQ uses Batch Renormalization; plain BatchNorm here
+    "crossq": (normed_critic(lambda width: nn.BatchNorm1d(width, momentum=0.01)), {"compute_loss_q": crossq_loss_q, "compute_loss_pi": crossq_loss_pi}),
+}
 
 
 def main() -> None:

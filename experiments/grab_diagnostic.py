@@ -115,16 +115,11 @@ def failures(agent, env, episodes: int) -> dict:
         ends["at a wall"] += int(np.abs(obs["agent"][:2]).max() > sb.ARENA_HALF - 0.15)
         if picked:
             continue
-        gap = footprint_gap(obs["agent"][:2], obs["objects"][a, :2], env.unwrapped.half)
+        gap = float(sb.footprint_gap(obs["agent"][:2] - obs["objects"][a, :2], env.unwrapped.half))
         where = "within reach" if gap <= env.unwrapped.grab_radius + 1e-6 else "beside" if gap <= NEAR else "farther"
         ends[where] += 1
         ends["within reach, grab off for 20 steps"] += int(where == "within reach" and max(grabs[-20:]) <= 0.0)
     return ends
-
-
-def footprint_gap(point, centre, half: float) -> float:
-    """Distance from ``point`` to the square footprint of half side ``half`` around ``centre``."""
-    return float(np.hypot(*np.maximum(np.abs(np.asarray(centre) - np.asarray(point)) - half, 0.0)))
 
 
 def angle(u: np.ndarray, v: np.ndarray) -> float:
@@ -147,7 +142,7 @@ def critic_aim(agent, env, rng: np.random.Generator) -> dict:
         for _ in range(AIM_OFFSETS):
             band = BANDS[rng.integers(len(BANDS))]
             offset = rng.uniform(*band) * np.array([np.cos(t := rng.uniform(0, 2 * np.pi)), np.sin(t)])
-            if np.any(np.abs(xy[a] + offset) > lim) or footprint_gap(xy[a] + offset, xy[a], env.unwrapped.half) <= AIM_CLEARANCE:
+            if np.any(np.abs(xy[a] + offset) > lim) or sb.footprint_gap(offset, env.unwrapped.half) <= AIM_CLEARANCE:
                 continue
             obs, _ = env.reset(seed=0, options={"goal": goal, "layout": {"objects": xy, "agent": xy[a] + offset}})
             to_a = -offset

@@ -20,6 +20,7 @@ import secrets
 import tempfile
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -194,17 +195,27 @@ def error_line(error: BaseException) -> str:
     return " ".join(f"{type(cause).__name__}: {cause}".split())
 
 
+def cached_record(run_dir: Path, name: str, evaluate: Callable[[], dict | None]) -> dict | None:
+    """``evaluate()``'s record of a finished run's last checkpoint, kept in the run directory as
+    ``name`` and made again only when that file is missing or older than the run's last step;
+    None where ``evaluate`` has nothing to evaluate."""
+    cache, steps = run_dir / name, read_config(run_dir).train.steps
+    cached = json.loads(cache.read_text()) if cache.exists() else None
+    if cached is None or cached["step"] != steps:
+        record = evaluate()
+        if record is None:
+            return None
+        cached = {"run": run_dir.name, **record}
+        cache.write_text(json.dumps(cached, indent=2) + "\n")
+    return cached
+
+
 def sampled_success(run_dir: Path) -> float:
     """A finished run's final success rate with actions sampled from its policy instead of taking
     its mean (``coil eval --stochastic`` on the run's evaluation episodes), cached in the run
     directory as ``eval_stochastic.json`` for the checkpoint's step, the run's last."""
     run_dir = Path(run_dir)
-    cache, steps = run_dir / SAMPLED, read_config(run_dir).train.steps
-    cached = json.loads(cache.read_text()) if cache.exists() else None
-    if cached is None or cached["step"] != steps:
-        cached = {"run": run_dir.name, **evaluate_run(run_dir, deterministic=False)}
-        cache.write_text(json.dumps(cached, indent=2) + "\n")
-    return cached["success_rate"]
+    return cached_record(run_dir, SAMPLED, lambda: evaluate_run(run_dir, deterministic=False))["success_rate"]
 
 
 def fresh_success(run_dir: Path) -> tuple[float, float] | None:
@@ -212,16 +223,15 @@ def fresh_success(run_dir: Path) -> tuple[float, float] | None:
     never used (``coil eval --episodes 200 --first-seed 50000``), deterministic and sampled,
     cached as ``eval_fresh.json``; None where the checkpoint is gone and nothing is cached."""
     run_dir = Path(run_dir)
-    cache, steps = run_dir / FRESH, read_config(run_dir).train.steps
-    cached = json.loads(cache.read_text()) if cache.exists() else None
-    if cached is None or cached["step"] != steps:
+
+    def evaluate() -> dict | None:
         if not (run_dir / CHECKPOINT).exists():
             return None
         records = {policy: evaluate_run(run_dir, FRESH_EPISODES, policy == "deterministic", first_seed=FRESH_SEED) for policy in ("deterministic", "sampled")}
-        cached = {"run": run_dir.name, "step": records["sampled"]["step"], "episodes": FRESH_EPISODES, "first_seed": FRESH_SEED}
-        cached.update({policy: record["success_rate"] for policy, record in records.items()})
-        cache.write_text(json.dumps(cached, indent=2) + "\n")
-    return cached["deterministic"], cached["sampled"]
+        return {"step": records["sampled"]["step"], "episodes": FRESH_EPISODES, "first_seed": FRESH_SEED, **{p: r["success_rate"] for p, r in records.items()}}
+
+    cached = cached_record(run_dir, FRESH, evaluate)
+    return None if cached is None else (cached["deterministic"], cached["sampled"])
 
 
 def write_report(runs_dir: Path, stem: Path, title: str, command: str, methods=METHODS, fresh: bool = False) -> str | None:

@@ -35,13 +35,20 @@ STATE_KEYS = ("num_objects", "object_scale", "goal", "xy", "vel", "support", "he
 WALL_SLACK = 0.05  # how far a snapshot's footprint may reach into a wall (Box2D's skin lets it 0.01-0.02)
 
 
+def footprint_gap(offset, half: float):
+    """Distance from a point at ``offset`` (..., 2) from a box's centre to that box's square
+    footprint of half side ``half``: 0 on or inside it."""
+    return np.hypot(*np.moveaxis(np.maximum(np.abs(offset) - half, 0.0), -1, 0))
+
+
 class StackingBoxEnv(ObjectEnv):
     """
     ## Description
     A top-down square arena ``[-3, 3]^2`` (world units) holds ``num_objects`` equal square boxes
     and a cursor. The cursor flies over the boxes (it never collides with them) and can grab the
-    topmost box that its disc (radius 0.1) overlaps. A held box is lifted and moves with the cursor; when it is moved against
-    another box it is placed on top of that box's stack, within the same transition, and let go.
+    topmost box that its disc (radius 0.1) overlaps. A held box is lifted and moves with the
+    cursor; when it is moved against another box it is placed on top of that box's stack, within
+    the same transition, and let go.
     Box heights are integer levels (0 on the floor). Boxes on the floor are Box2D bodies that
     collide with each other and the walls; a box released on the floor keeps the cursor's
     velocity and slides (damped), so it can push other boxes; a stack moves with its bottom box.
@@ -64,7 +71,8 @@ class StackingBoxEnv(ObjectEnv):
        the floor with the cursor's velocity.
     2. **Grab.** If grab > 0 and nothing is held, the topmost box that the cursor's disc
        (radius 0.1) overlaps becomes held; of several at the same level, the one whose centre is
-       nearest by max(|dx|, |dy|) (nothing happens if there is none). A grabbed box keeps resting on its support until it is moved off it.
+       nearest by max(|dx|, |dy|) (nothing happens if there is none). A grabbed box keeps
+       resting on its support until it is moved off it.
     3. **Physics.** The cursor moves at the commanded velocity (stopped by the walls); the world
        steps by ``1 / FPS`` seconds; the held box follows the cursor at the offset it was grabbed
        with, and a cursor that carries a box stops where the box meets a wall (both then report
@@ -245,8 +253,7 @@ class StackingBoxEnv(ObjectEnv):
     def _grab(self) -> None:
         ax, ay = self._agent_xy
         offset = np.abs(self._xy - (ax, ay))  # per box: |dx|, |dy| from the cursor to its centre
-        gap = np.hypot(*np.maximum(offset - self.half, 0.0).T)  # from the cursor to the footprint
-        under = np.flatnonzero(gap <= self.grab_radius)
+        under = np.flatnonzero(footprint_gap(offset, self.half) <= self.grab_radius)
         if not len(under):
             return
         z, nearest = self.levels(), offset.max(axis=1)
@@ -427,7 +434,7 @@ class StackingBoxEnv(ObjectEnv):
         out["agent_xy"] = validation.state_array(state, "agent_xy", (2,), ARENA_HALF - AGENT_RADIUS + WALL_SLACK)
         out["agent_vel"] = validation.state_array(state, "agent_vel", (2,), v)
         out["held_offset"] = offset = validation.state_array(state, "held_offset", (2,), self.half + self.grab_radius + 1e-6)
-        if out["held"] >= 0 and np.hypot(*np.maximum(np.abs(offset) - self.half, 0.0)) > self.grab_radius + 1e-6:
+        if out["held"] >= 0 and footprint_gap(offset, self.half) > self.grab_radius + 1e-6:
             raise ValueError(f"state['held_offset'] {offset.tolist()} puts the held box out of the cursor's reach ({self.grab_radius})")
         support = out["support"] = validation.state_array(state, "support", (n,), n - 1, integer=True)
         held = out["held"]
