@@ -18,9 +18,11 @@ episode's seed, whether the cursor ended at a wall and its distance from A. With
 it prints instead the deterministic policy's motion around A in that episode's first state, the
 cursor (holding nothing) put at each point of a grid centred on A: one arrow per point, ``o`` where
 the policy barely moves, ``[`` marking the left edge of A's footprint, so the point the policy
-homes in on can be read against the footprint where a grab works. Usage::
+homes in on can be read against the footprint where a grab works. ``--fresh`` plays instead the
+campaign report's episodes from seeds training never used (``coil.sweep.FRESH_SEED`` on, 200 of
+them unless ``--episodes``). Usage::
 
-    python experiments/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic]
+    python experiments/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic] [--fresh]
     python experiments/failures.py RUN_DIR --field 10019
 """
 
@@ -33,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from coil.sweep import FRESH_EPISODES, FRESH_SEED
 from coil.trainer import EVAL_SEED, load_agent, make_env
 
 STUCK_STEPS, STUCK_DISTANCE, DITHER_EXTENT = 20, 0.05, 0.5
@@ -104,6 +107,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default: the run's own eval_episodes)")
     parser.add_argument("--object-scale", type=float, default=None, help="box size (default: the run's own)")
     parser.add_argument("--stochastic", action="store_true", help="sample the policy's actions instead of taking its mean")
+    parser.add_argument("--fresh", action="store_true", help=f"the report's {FRESH_EPISODES} episodes from seeds training never used (from {FRESH_SEED})")
     parser.add_argument("--field", type=int, default=None, metavar="SEED", help="print the policy's motion around A in this episode's first state instead")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -114,11 +118,12 @@ def main() -> None:
     if args.field is not None:
         print(motion_field(agent, env, args.field))
         return
-    episodes = config.train.eval_episodes if args.episodes is None else args.episodes
-    results = [classify(agent, env, EVAL_SEED + k, not args.stochastic) for k in range(episodes)]  # evaluate()'s episodes
+    episodes = args.episodes or (FRESH_EPISODES if args.fresh else config.train.eval_episodes)
+    first_seed = FRESH_SEED if args.fresh else EVAL_SEED  # the report's fresh episodes, or evaluate()'s
+    results = [classify(agent, env, first_seed + k, not args.stochastic) for k in range(episodes)]
     kinds = Counter(r["kind"] for r in results)
     policy = "sampled actions" if args.stochastic else "deterministic policy"
-    print(f"{args.run}: step {step}, {episodes} evaluation episodes, {policy}, success {kinds['success'] / episodes:.2f}")
+    print(f"{args.run}: step {step}, {episodes} {'fresh' if args.fresh else 'evaluation'} episodes, {policy}, success {kinds['success'] / episodes:.2f}")
     print("| outcome | episodes | of which stuck at the end | dithering at the end | median step A first picked up | median step of first success |")
     print("|---|---|---|---|---|---|")
     order = ("success", "A never picked up, cursor ends holding nothing", "A never picked up, cursor ends holding another box", "A picked up, never put on a box", "A picked up, put on another box")
