@@ -18,9 +18,11 @@ probes change how noisy a critic head is:
   vector, so a distractor's value lands in the same subspace as A's. (This changes the
   encoder that the actor, the critics and the models all read.)
 
-Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``, or ``--tag``'s)::
+Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``, or ``--tag``'s), and
+``train``: a full ``coil train`` run (or ``--resume``) with the probe's networks, any options of it::
 
     python experiments/critic_probe.py layernorm --env v1 --seeds 0 1
+    python experiments/critic_probe.py goal-kv train coil/StackingBox-v1 --method coil-forward --seed 0 --out DIR
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import sys
 import torch
 from torch import nn
 
+import coil.cli
 import coil.nets
 import coil.sac
 import grab_diagnostic
@@ -143,6 +146,8 @@ def main() -> None:
         coil.nets.SetEncoder = GoalKVEncoder  # what coil.nets.make_encoder builds
     for name, loss in losses.items():
         setattr(coil.sac, name, loss)  # what SAC.update calls
+    if sys.argv[1:2] == ["train"]:
+        raise SystemExit(coil.cli.main(sys.argv[1:]))
     if "--tag" not in sys.argv:
         sys.argv += ["--tag", probe]
     grab_diagnostic.main()
