@@ -18,15 +18,19 @@ probes change how noisy a critic head is:
   vector, so a distractor's value lands in the same subspace as A's. (This changes the
   encoder that the actor, the critics and the models all read.)
 
-Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``, or ``--tag``'s), and
-``train``: a full ``coil train`` run (or ``--resume``) with the probe's networks, any options of it::
+Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``, or ``--tag``'s); with
+``train`` or ``eval``, that ``coil`` command with the probe's networks (a run trained so must be
+evaluated and resumed so too); with ``run SCRIPT``, another diagnostic on such runs::
 
     python experiments/critic_probe.py layernorm --env v1 --seeds 0 1
     python experiments/critic_probe.py goal-kv train coil/StackingBox-v1 --method coil-forward --seed 0 --out DIR
+    python experiments/critic_probe.py goal-kv eval DIR --episodes 200 --first-seed 50000
+    python experiments/critic_probe.py goal-kv run experiments/sinks.py DIR
 """
 
 from __future__ import annotations
 
+import runpy
 import sys
 
 import torch
@@ -146,8 +150,12 @@ def main() -> None:
         coil.nets.SetEncoder = GoalKVEncoder  # what coil.nets.make_encoder builds
     for name, loss in losses.items():
         setattr(coil.sac, name, loss)  # what SAC.update calls
-    if sys.argv[1:2] == ["train"]:
+    if sys.argv[1:2] in (["train"], ["eval"]):
         raise SystemExit(coil.cli.main(sys.argv[1:]))
+    if sys.argv[1:2] == ["run"]:
+        sys.argv = sys.argv[2:]
+        runpy.run_path(sys.argv[0], run_name="__main__")
+        return
     if "--tag" not in sys.argv:
         sys.argv += ["--tag", probe]
     grab_diagnostic.main()
