@@ -1,6 +1,5 @@
-"""Probes of the networks in the grab diagnostic (issue 30, hypotheses (b) and (d)): a changed
-critic or encoder, patched into ``coil.nets`` for this process only, then ``grab_diagnostic.py`` as
-usual.
+"""Probes of the critic in the grab diagnostic (issue 30, hypotheses (b) and (d)): a changed
+critic, patched into ``coil.sac`` for this process only, then ``grab_diagnostic.py`` as usual.
 
 The diagnostic's baseline found the two critic heads disagreeing on the best direction by 27-41
 degrees (a `/tmp` probe on its checkpoints): the critics' aim is noise more than bias. These
@@ -11,21 +10,17 @@ probes change how noisy a critic head is:
 - ``crossq``: CrossQ's critics (Bhatt et al. 2024): a BatchNorm after every hidden layer of both
   heads, no target network, (s, a) and (s', a') normalised together in one pass; the other
   settings stay coil's (CrossQ's own also widen the critics and change Adam's momentum).
-- ``goal-kv``: the goal objects A and B get key and value maps of their own in the set encoder,
-  and only the N - 2 other objects share one, as the paper's "Implementation Details" say ("the
-  shared parameters for key and value matrices on the N - 2 objects other than the goal objects").
-  coil's encoder shares one map over every object and tells A and B apart by an added role
-  vector, so a distractor's value lands in the same subspace as A's. (This changes the
-  encoder that the actor, the critics and the models all read.)
+- ``goal-kv`` was the third (A and B with key and value maps of their own, the paper's rule); it
+  became coil's encoder on 2026-12-21 (docs/results.md, "A's and B's own key and value maps").
 
 Usage (the record goes to ``experiments/results/grab_diagnostic/PROBE/``, or ``--tag``'s); with
 ``train`` or ``eval``, that ``coil`` command with the probe's networks (a run trained so must be
 evaluated and resumed so too); with ``run SCRIPT``, another diagnostic on such runs::
 
     python experiments/critic_probe.py layernorm --env v1 --seeds 0 1
-    python experiments/critic_probe.py goal-kv train coil/StackingBox-v1 --method coil-forward --seed 0 --out DIR
-    python experiments/critic_probe.py goal-kv eval DIR --episodes 200 --first-seed 50000
-    python experiments/critic_probe.py goal-kv run experiments/sinks.py DIR
+    python experiments/critic_probe.py layernorm train coil/StackingBox-v1 --method coil-forward --seed 0 --out DIR
+    python experiments/critic_probe.py layernorm eval DIR --episodes 200 --first-seed 50000
+    python experiments/critic_probe.py layernorm run experiments/sinks.py DIR
 """
 
 from __future__ import annotations
@@ -88,54 +83,11 @@ def crossq_loss_pi(ac, features: torch.Tensor):
         ac.critic.train()
 
 
-class GoalKVEncoder(coil.nets.SetEncoder):
-    """coil's set encoder with key and value maps of A's and B's own in every attention block; the
-    other objects' tokens and the agent's keep the block's shared map."""
-
-    def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config):
-        super().__init__(object_dim, agent_dim, extra_dim, config)
-        h = config.hidden
-        self.goal_kv = nn.ModuleList(nn.Linear(h, 4 * h) for _ in self.blocks)  # A's 2h, then B's 2h
-
-    def forward(self, obs, extra=None):
-        objects, agent, goal = obs
-        b, n, _ = objects.shape
-        h = self.role.shape[1]
-        if self.egocentric:
-            objects = coil.nets.egocentric(objects, agent)
-        onehot = nn.functional.one_hot(goal, n).to(objects.dtype)  # (B, 2, N)
-        other = 1.0 - onehot.sum(1, keepdim=True).transpose(1, 2)  # (B, N, 1)
-        tokens = self.embed_object(objects) + onehot.transpose(1, 2) @ self.role[:2] + other * self.role[2]  # (B, N, H)
-        agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)
-        keys = torch.cat([tokens, self.embed_agent(agent_in).unsqueeze(1)], dim=1)  # (B, N + 1, H)
-        goal_tokens = tokens.gather(1, goal.unsqueeze(-1).expand(b, 2, h))  # (B, 2, H)
-        query = goal_tokens
-        for block, goal_kv in zip(self.blocks, self.goal_kv):
-            kv = block.kv(keys)  # (B, N + 1, 2H): the shared map
-            own = goal_kv(goal_tokens).view(b, 2, 2, 2 * h)[:, [0, 1], [0, 1]]  # (B, 2, 2H): A's map on A, B's on B
-            kv = kv.scatter(1, goal.unsqueeze(-1).expand(b, 2, 2 * h), own)
-            query = attend(block, query, kv)
-        return query.flatten(1)
-
-
-def attend(block, query: torch.Tensor, kv: torch.Tensor) -> torch.Tensor:
-    """``coil.nets.AttentionBlock.forward`` with the keys and values given (B, nk, 2H)."""
-    b, nq, h = query.shape
-    dh = h // block.heads
-    q = block.q(query).view(b, nq, block.heads, dh)
-    k, v = kv.view(b, kv.shape[1], 2, block.heads, dh).unbind(2)
-    weights = ((q.unsqueeze(2) * k.unsqueeze(1)).sum(-1) / dh**0.5).softmax(dim=2)  # (B, nq, nk, heads)
-    a = (weights.unsqueeze(-1) * v.unsqueeze(1)).sum(2).reshape(b, nq, h)
-    x = block.norm1(query + block.out(a))
-    return block.norm2(x + block.ff(x))
-
-
 PLAIN_LOSS_PI = coil.sac.compute_loss_pi
 PROBES = {
     "layernorm": (normed_critic(nn.LayerNorm), {}),
     # CrossQ uses Batch Renormalization; plain BatchNorm here
     "crossq": (normed_critic(lambda width: nn.BatchNorm1d(width, momentum=0.01)), {"compute_loss_q": crossq_loss_q, "compute_loss_pi": crossq_loss_pi}),
-    "goal-kv": (None, {}),
 }
 
 
@@ -144,10 +96,7 @@ def main() -> None:
         raise SystemExit(f"usage: critic_probe.py PROBE [grab_diagnostic options]; PROBE one of {sorted(PROBES)}")
     probe = sys.argv.pop(1)
     critic, losses = PROBES[probe]
-    if critic is not None:
-        coil.sac.TwinCritic = critic  # what SAC builds its critic from
-    if probe == "goal-kv":
-        coil.nets.SetEncoder = GoalKVEncoder  # what coil.nets.make_encoder builds
+    coil.sac.TwinCritic = critic  # what SAC builds its critic from
     for name, loss in losses.items():
         setattr(coil.sac, name, loss)  # what SAC.update calls
     if sys.argv[1:2] in (["train"], ["eval"]):

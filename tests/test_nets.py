@@ -98,6 +98,37 @@ def test_other_objects_do_change_the_output():
         assert (net(obs) - net(Obs(moved, obs.agent, obs.goal))).abs().min() > 1e-6
 
 
+def reference_encoding(enc: SetEncoder, obs: Obs) -> torch.Tensor:
+    """SetEncoder written out token by token: A's and B's keys and values from their own maps, every
+    other object's and the agent's from the block's shared one."""
+    h, out = enc.role.shape[1], []
+    for objects, agent, (a, b) in zip(obs.objects, obs.agent, obs.goal.tolist()):
+        objects = torch.cat([objects, objects[:, :2] - agent[:2]], dim=-1) if enc.egocentric else objects
+        tokens = [enc.embed_object(o) + enc.role[0 if i == a else 1 if i == b else 2] for i, o in enumerate(objects)]
+        query = torch.stack([tokens[a], tokens[b]])[None]  # (1, 2, H)
+        for block, goal_kv in zip(enc.blocks, enc.goal_kv):
+            own_a, own_b = goal_kv(tokens[a])[: 2 * h], goal_kv(tokens[b])[2 * h :]
+            kv = [own_a if i == a else own_b if i == b else block.kv(t) for i, t in enumerate(tokens)]
+            kv.append(block.kv(enc.embed_agent(agent)))
+            query = block(query, torch.stack(kv)[None])
+        out.append(query.flatten())
+    return torch.stack(out)
+
+
+def test_goal_objects_have_key_and_value_maps_of_their_own():
+    """The paper: key and value parameters shared by the N - 2 objects other than the goal objects."""
+    torch.manual_seed(0)
+    enc = SetEncoder(D, DA, 0, CFG)
+    obs = random_obs(6, 5)
+    with torch.no_grad():
+        torch.testing.assert_close(enc(obs), reference_encoding(enc, obs), atol=1e-5, rtol=1e-5)
+        before = enc(obs)
+        for goal_kv in enc.goal_kv:
+            goal_kv.weight[: 2 * CFG.hidden] += 0.5  # A's map only
+        assert (enc(obs) - before).abs().amax(1).min() > 1e-6  # every encoding reads it
+        torch.testing.assert_close(enc(obs), reference_encoding(enc, obs), atol=1e-5, rtol=1e-5)
+
+
 def test_squashed_gaussian_log_prob_matches_torch_distributions():
     g = torch.Generator().manual_seed(0)
     mu = torch.randn(64, 3, generator=g) * 2

@@ -53,23 +53,26 @@ def egocentric(objects: torch.Tensor, agent: torch.Tensor) -> torch.Tensor:
 
 
 class AttentionBlock(nn.Module):
-    """Queries attend over keys/values, then a feed-forward layer; residuals and layer norms."""
+    """Queries attend over keys/values, then a feed-forward layer; residuals and layer norms. The
+    caller maps the tokens to keys and values (``SetEncoder``: ``kv``, shared by the other objects
+    and the agent, or a goal object's own map)."""
 
     def __init__(self, hidden: int, heads: int):
         super().__init__()
         self.heads = heads
         self.q = nn.Linear(hidden, hidden)
-        self.kv = nn.Linear(hidden, 2 * hidden)  # shared by every object: permutation invariance
+        self.kv = nn.Linear(hidden, 2 * hidden)  # shared by every object but A and B: permutation invariance
         self.out = nn.Linear(hidden, hidden)
         self.norm1 = nn.LayerNorm(hidden)
         self.ff = mlp(hidden, hidden, hidden, 1)
         self.norm2 = nn.LayerNorm(hidden)
 
-    def forward(self, query: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+    def forward(self, query: torch.Tensor, kv: torch.Tensor) -> torch.Tensor:
+        """(B, nq, H) queries, (B, nk, 2H) keys then values -> (B, nq, H)."""
         b, nq, h = query.shape
-        nk, dh = tokens.shape[1], h // self.heads
+        nk, dh = kv.shape[1], h // self.heads
         q = self.q(query).view(b, nq, self.heads, dh)  # (B, nq, heads, dh)
-        k, v = self.kv(tokens).view(b, nk, 2, self.heads, dh).unbind(2)  # 2x (B, nk, heads, dh)
+        k, v = kv.view(b, nk, 2, self.heads, dh).unbind(2)  # 2x (B, nk, heads, dh)
         # scaled dot-product attention, written out with broadcasting: with 2 queries and a
         # handful of keys this beats batched matrix products and the fused kernels on the CPU
         scores = (q.unsqueeze(2) * k.unsqueeze(1)).sum(-1) / math.sqrt(dh)  # (B, nq, nk, heads)
@@ -82,10 +85,14 @@ class AttentionBlock(nn.Module):
 class SetEncoder(nn.Module):
     """Figure 2's encoder: o_A and o_B (with role embeddings) query every object and the agent.
 
-    ``extra_dim`` inputs (e.g. the action, for critics and models) join the agent's token, so the
-    attention can relate the action to the objects. With ``config.egocentric`` each object's input
-    also holds its x, y minus the agent's (measured in docs/results.md). Output: (B, 2 * hidden),
-    A's then B's."""
+    As the paper's "Implementation Details" say, the key and value maps are shared by the N - 2
+    objects other than the goal objects (and the agent), while A and B have maps of their own, in
+    every attention block: a map shared with A would put the other objects' positions in the same
+    subspace as A's, and the readout of where A is would move with them (docs/results.md, "Where
+    the failures are now"). ``extra_dim`` inputs (e.g. the action, for critics and models) join the
+    agent's token, so the attention can relate the action to the objects. With
+    ``config.egocentric`` each object's input also holds its x, y minus the agent's (measured in
+    docs/results.md). Output: (B, 2 * hidden), A's then B's."""
 
     def __init__(self, object_dim: int, agent_dim: int, extra_dim: int, config: NetConfig):
         super().__init__()
@@ -98,6 +105,7 @@ class SetEncoder(nn.Module):
         self.embed_agent = nn.Sequential(nn.Linear(agent_dim + extra_dim, h), nn.ReLU())
         self.role = nn.Parameter(0.1 * torch.randn(3, h))  # A, B, any other object
         self.blocks = nn.ModuleList(AttentionBlock(h, config.heads) for _ in range(config.attention_layers))
+        self.goal_kv = nn.ModuleList(nn.Linear(h, 4 * h) for _ in self.blocks)  # per block: A's key and value map, then B's
         self.out_dim = 2 * h
 
     def forward(self, obs: Obs, extra: torch.Tensor | None = None) -> torch.Tensor:
@@ -113,9 +121,13 @@ class SetEncoder(nn.Module):
         agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)  # (B, Da + E)
         agent_token = self.embed_agent(agent_in).unsqueeze(1)  # (B, 1, H)
         keys = torch.cat([tokens, agent_token], dim=1)  # (B, N + 1, H)
-        query = tokens.gather(1, goal.unsqueeze(-1).expand(b, 2, h))  # (B, 2, H): A's and B's tokens
-        for block in self.blocks:
-            query = block(query, keys)  # (B, 2, H)
+        goal_tokens = tokens.gather(1, goal.unsqueeze(-1).expand(b, 2, h))  # (B, 2, H): A's and B's tokens
+        rows = goal.unsqueeze(-1).expand(b, 2, 2 * h)  # where A's and B's keys and values go
+        query = goal_tokens
+        for block, goal_kv in zip(self.blocks, self.goal_kv):
+            own = goal_kv(goal_tokens).view(b, 2, 2, 2 * h)[:, [0, 1], [0, 1]]  # (B, 2, 2H): A's map on A, B's on B
+            kv = block.kv(keys).scatter(1, rows, own)  # (B, N + 1, 2H)
+            query = block(query, kv)  # (B, 2, H)
         return query.flatten(1)  # (B, 2H)
 
 
