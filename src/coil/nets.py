@@ -89,7 +89,7 @@ class SetEncoder(nn.Module):
     objects other than the goal objects (and the agent), while A and B have maps of their own, in
     every attention block: a map shared with A would put the other objects' positions in the same
     subspace as A's, and the readout of where A is would move with them (docs/results.md, "Where
-    the failures are now"). ``extra_dim`` inputs (e.g. the action, for critics and models) join the
+    its failures were"). ``extra_dim`` inputs (e.g. the action, for critics and models) join the
     agent's token, so the attention can relate the action to the objects. With
     ``config.egocentric`` each object's input also holds its x, y minus the agent's (measured in
     docs/results.md). Output: (B, 2 * hidden), A's then B's."""
@@ -125,7 +125,8 @@ class SetEncoder(nn.Module):
         rows = goal.unsqueeze(-1).expand(b, 2, 2 * h)  # where A's and B's keys and values go
         query = goal_tokens
         for block, goal_kv in zip(self.blocks, self.goal_kv):
-            own = goal_kv(goal_tokens).view(b, 2, 2, 2 * h)[:, [0, 1], [0, 1]]  # (B, 2, 2H): A's map on A, B's on B
+            # (B, 2, 2H): A's map (rows 0-2H of the weight) on A, B's on B, without computing the other two
+            own = torch.einsum("bkh,koh->bko", goal_tokens, goal_kv.weight.view(2, 2 * h, h)) + goal_kv.bias.view(2, 2 * h)
             kv = block.kv(keys).scatter(1, rows, own)  # (B, N + 1, 2H)
             query = block(query, kv)  # (B, 2, H)
         return query.flatten(1)  # (B, 2H)
