@@ -11,7 +11,7 @@ GFLOP/s that achieves, and the machine's single-thread float32 matmul rate at th
 (1024x64 @ 64x64), the arithmetic's ceiling. Optionally (``--sb3``, the ``bench`` extra) SAC
 alone against Stable-Baselines3's SAC on Stacking Box with 4 objects. Usage::
 
-    python benchmarks/train_speed.py [--steps 1000] [--rounds 2] [--baseline PYTHON] [--sb3] [--out FILE]
+    python benchmarks/train_speed.py [--steps 1000] [--rounds 2] [--methods coil-forward ...] [--baseline PYTHON] [--sb3] [--out FILE]
 
 Runs against whichever coil is installed. ``--baseline PYTHON`` also times the coil that another
 interpreter imports (a virtual environment with an older checkout installed), each of its rates
@@ -156,6 +156,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=1000, help="timed steps N per rate")
     parser.add_argument("--rounds", type=int, default=2, help="rates per method (interleaved); the median is reported")
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="the pipelines to time")
     parser.add_argument("--sb3", action="store_true", help="also SAC alone against Stable-Baselines3's")
     parser.add_argument("--baseline", metavar="PYTHON", help="also time the coil of this interpreter, side by side")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="where the networks run (SACConfig.device)")
@@ -167,17 +168,18 @@ def main() -> None:
         print(train_seconds(args.one_time, args.steps, args.device))
         return
 
-    rates, baseline = {m: [] for m in METHODS}, {m: [] for m in METHODS}
+    methods = args.methods
+    rates, baseline = {m: [] for m in methods}, {m: [] for m in methods}
     peaks = [matmul_gflops()]
     for _ in range(args.rounds):
-        for method in METHODS:
+        for method in methods:
             rates[method].append(pipeline_rate(method, args.steps, args.device))
             if args.baseline:
                 baseline[method].append(pipeline_rate(method, args.steps, args.device, python=args.baseline))
         peaks.append(matmul_gflops())
     peak = statistics.median(peaks)
     table = {}
-    for method in METHODS:
+    for method in methods:
         rate, gflop = statistics.median(rates[method]), step_gflop(method)
         table[method] = {"steps_per_second": round(rate, 1), "all_rates": [round(r, 1) for r in rates[method]],
                          "gflop_per_step": round(gflop, 3), "achieved_gflops": round(rate * gflop, 1), "share_of_matmul_peak": round(rate * gflop / peak, 2)}  # fmt: skip
@@ -188,7 +190,7 @@ def main() -> None:
             print(f"{'':<14} baseline {old:6.1f} steps/s: {rate / old:.2f}x")
     print(f"single-thread matmul 1024x64 @ 64x64: {peak:.1f} GFLOP/s")
     result = {
-        "command": f"python benchmarks/train_speed.py --steps {args.steps} --rounds {args.rounds} --device {args.device}" + " --sb3" * args.sb3 + (f" --baseline {args.baseline}" if args.baseline else ""),
+        "command": f"python benchmarks/train_speed.py --steps {args.steps} --rounds {args.rounds} --device {args.device}" + (f" --methods {' '.join(methods)}" if methods != list(METHODS) else "") + " --sb3" * args.sb3 + (f" --baseline {args.baseline}" if args.baseline else ""),
         "coil": str(Path(coil.__file__).parent),
         "baseline": args.baseline and subprocess.run([args.baseline, "-c", "import coil, pathlib; print(pathlib.Path(coil.__file__).parent)"], capture_output=True, text=True).stdout.strip(),
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}, torch {torch.__version__}",

@@ -1,9 +1,9 @@
 """The networks of COIL (AAAI-24), "Implementation Details" and Figure 2.
 
 Every network reads the factored state through scaled dot-product attention (Vaswani et al. 2017):
-the goal objects A and B are the queries, and all objects and the agent are keys and values under
-shared weights, so the output is invariant to the order of the other N - 2 objects and the same
-weights run on any N. Heads on that encoder give the SAC actor and twin critic, the forward model
+the goal objects A and B are the queries, and all objects and the agent are keys and values: A and B
+under key and value maps of their own, the other N - 2 objects and the agent under one shared map,
+so the output is invariant to the order of the other objects and the same weights run on any N. Heads on that encoder give the SAC actor and twin critic, the forward model
 (COIL-Forward, Forward-Curiosity) and the entity-centric successor features (COIL-SF, SID). Plain
 MLP encoders stand in for ordinary Box-observation environments.
 """
@@ -110,25 +110,23 @@ class SetEncoder(nn.Module):
 
     def forward(self, obs: Obs, extra: torch.Tensor | None = None) -> torch.Tensor:
         objects, agent, goal = obs
-        b, n, _ = objects.shape
-        h = self.role.shape[1]
+        n, h = objects.shape[1], self.role.shape[1]
         if self.egocentric:
             objects = egocentric(objects, agent)  # (B, N, D + 2)
-        onehot = F.one_hot(goal, n).to(objects.dtype)  # (B, 2, N): which object is A, which is B
-        other = 1.0 - onehot.sum(1, keepdim=True).transpose(1, 2)  # (B, N, 1)
-        role = onehot.transpose(1, 2) @ self.role[:2] + other * self.role[2]  # (B, N, H)
-        tokens = self.embed_object(objects) + role  # (B, N, H)
+        # the objects in the order A, B, then the others (each in its own order): attention does not
+        # depend on the order of its keys, so A's and B's maps apply to the first two tokens
+        others = F.one_hot(goal, n).sum(1).argsort(dim=1, stable=True)[:, : n - 2]  # (B, N - 2)
+        order = torch.cat([goal, others], dim=1)  # (B, N)
+        objects = objects.gather(1, order.unsqueeze(-1).expand(-1, -1, objects.shape[-1]))
+        tokens = self.embed_object(objects) + torch.cat([self.role[:2], self.role[2:].expand(n - 2, h)])  # (B, N, H)
         agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)  # (B, Da + E)
         agent_token = self.embed_agent(agent_in).unsqueeze(1)  # (B, 1, H)
-        keys = torch.cat([tokens, agent_token], dim=1)  # (B, N + 1, H)
-        goal_tokens = tokens.gather(1, goal.unsqueeze(-1).expand(b, 2, h))  # (B, 2, H): A's and B's tokens
-        rows = goal.unsqueeze(-1).expand(b, 2, 2 * h)  # where A's and B's keys and values go
+        goal_tokens, shared = tokens[:, :2], torch.cat([tokens[:, 2:], agent_token], dim=1)  # (B, 2, H), (B, N - 1, H)
         query = goal_tokens
         for block, goal_kv in zip(self.blocks, self.goal_kv):
-            # (B, 2, 2H): A's map (rows 0-2H of the weight) on A, B's on B, without computing the other two
+            # (B, 2, 2H): A's map (rows 0-2H of the weight) on A, B's on B
             own = torch.einsum("bkh,koh->bko", goal_tokens, goal_kv.weight.view(2, 2 * h, h)) + goal_kv.bias.view(2, 2 * h)
-            kv = block.kv(keys).scatter(1, rows, own)  # (B, N + 1, 2H)
-            query = block(query, kv)  # (B, 2, H)
+            query = block(query, torch.cat([own, block.kv(shared)], dim=1))  # (B, 2, H)
         return query.flatten(1)  # (B, 2H)
 
 
