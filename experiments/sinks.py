@@ -14,6 +14,9 @@ over the last 10 steps) is the policy's *sink*: where it would try to grab A. It
 - the median over layouts of the largest distance of a layout's sinks from their mean: how far
   the parking point moves when only the uninvolved third box moves (0 for a policy whose aim at A
   ignores it);
+- how the sinks lean toward B: the mean cosine between a sink's offset from A's centre and the
+  direction from A to B, over the sinks within reach and over those outside it (0 for a policy
+  that aims at A wherever B is; 1 for one whose sinks all lie on A's side that faces B);
 - the deterministic policy's success on the 200 fresh episodes, split by how far the nearest
   other box starts from A (centre to centre, Chebyshev).
 
@@ -54,11 +57,12 @@ def sink(agent, env, goal: tuple[int, int], xy: np.ndarray, start: np.ndarray) -
     return np.mean(path[-MEAN_OF:], axis=0)
 
 
-def sinks(agent, env, layouts: int, moves: int, rng: np.random.Generator) -> tuple[float, float]:
-    """(share of sinks within reach of A, median spread of a layout's sinks)."""
+def sinks(agent, env, layouts: int, moves: int, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """(share of sinks within reach of A, median spread of a layout's sinks, mean cosine of the
+    sinks' offsets from A with B's direction from A, within reach and outside it)."""
     u = env.unwrapped
     reach, lim = u.half + sb.AGENT_RADIUS, sb.ARENA_HALF - u.half - sb.LAYOUT_MARGIN
-    within, spreads = [], []
+    within, spreads, lean = [], [], []
     for k in range(layouts):
         obs, _ = env.reset(seed=FRESH_SEED + k)
         goal = (int(obs["goal"][0]), int(obs["goal"][1]))
@@ -78,7 +82,11 @@ def sinks(agent, env, layouts: int, moves: int, rng: np.random.Generator) -> tup
         points = np.array(points)  # (moves, 2), relative to A's centre
         within += [chebyshev(p, 0.0) <= reach for p in points]
         spreads.append(float(np.abs(points - points.mean(0)).max()))
-    return float(np.mean(within)), float(np.median(spreads))
+        to_b = (xy[b] - xy[a]) / np.linalg.norm(xy[b] - xy[a])
+        lean += [float(p @ to_b / max(np.linalg.norm(p), 1e-9)) for p in points]
+    within, lean = np.array(within), np.array(lean)
+    mean = lambda xs: float(xs.mean()) if xs.size else float("nan")  # noqa: E731
+    return float(within.mean()), float(np.median(spreads)), mean(lean[within]), mean(lean[~within])
 
 
 def success_by_nearest(agent, env) -> list[tuple[int, float]]:
@@ -107,16 +115,16 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     bins = " | ".join(f"nearest {lo:g}-{hi:g}" for lo, hi in NEAREST_BINS)
-    print(f"| run | step | sinks within reach of A | median spread of a layout's sinks | success on {FRESH_EPISODES} fresh episodes by the nearest other box's distance from A at the start (episodes: success): {bins} |")
-    print("|---|---|---|---|" + "---|" * len(NEAREST_BINS))
+    print(f"| run | step | sinks within reach of A | median spread of a layout's sinks | lean toward B: within reach, outside | success on {FRESH_EPISODES} fresh episodes by the nearest other box's distance from A at the start (episodes: success): {bins} |")
+    print("|---|---|---|---|---|" + "---|" * len(NEAREST_BINS))
     for run in args.runs:
         agent, config, step = load_agent(run)
         env = make_env(config.train)
         if not config.train.env_id.startswith("coil/StackingBox-") or env.unwrapped.num_objects < 3:
             raise SystemExit(f"{run}: this diagnostic reads Stacking Box runs of 3 or more objects")
-        share, spread = sinks(agent, env, args.layouts, args.moves, np.random.default_rng(0))
+        share, spread, lean_in, lean_out = sinks(agent, env, args.layouts, args.moves, np.random.default_rng(0))
         by_bin = " | ".join(f"{n}: {rate:.2f}" for n, rate in success_by_nearest(agent, env))
-        print(f"| {run.name} | {step} | {share:.2f} | {spread:.2f} | {by_bin} |", flush=True)
+        print(f"| {run.name} | {step} | {share:.2f} | {spread:.2f} | {lean_in:+.2f}, {lean_out:+.2f} | {by_bin} |", flush=True)
 
 
 if __name__ == "__main__":
