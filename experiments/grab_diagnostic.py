@@ -70,41 +70,8 @@ def side_by_side(env_class):
     return SideBySide
 
 
-class MoveThenGrab(sb.StackingBoxEnv):
-    """v1 with a step's grab made after its motion, at the cursor's new place, instead of before it.
-
-    In v1 a step grabs first and then moves, carrying a box grabbed this step along at once. So
-    the best motion of a cursor that holds nothing flips at the edge of its reach of A: just outside,
-    toward A; just inside, toward B (grab and carry in one step). A smooth policy's motion then
-    has a zero near that edge on A's side that faces B, and the cursor can park there just
-    outside its reach (``experiments/sinks.py``: the sinks lean toward B). Grabbing after the motion
-    keeps "toward A" the best motion until the box is held, which the observation shows: the
-    probe ``--env v1m`` of that explanation."""
-
-    _defer = _pending = False
-
-    def step(self, action):
-        self._defer = True
-        try:
-            obs, reward, terminated, truncated, info = super().step(action)
-        finally:
-            self._defer = False
-        if self._pending:
-            self._pending = False
-            super()._grab()  # where the cursor is now
-            if self._held >= 0:
-                obs, info = self._observation(), self._info(info["is_success"], placed=info["labels"]["Place-AB"])
-        return obs, reward, terminated, truncated, info
-
-    def _grab(self) -> None:
-        if self._defer:
-            self._pending = True  # after the motion
-        else:
-            super()._grab()
-
-
-ENVS = {"v1": "coil/StackingBoxPair-v1", "v0": "coil/StackingBoxPair-v0", "v1m": "coil/StackingBoxPairMoveThenGrab-v1"}
-for version, env_class in (("v1", sb.StackingBoxEnv), ("v0", sb.StackingBoxV0Env), ("v1m", MoveThenGrab)):
+ENVS = {"v1": "coil/StackingBoxPair-v1", "v0": "coil/StackingBoxPair-v0"}
+for version, env_class in (("v1", sb.StackingBoxEnv), ("v0", sb.StackingBoxV0Env)):
     register(id=ENVS[version], entry_point=side_by_side(env_class), max_episode_steps=100, kwargs={"num_objects": 2, "object_scale": 1.0})
 
 
