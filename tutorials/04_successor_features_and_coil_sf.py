@@ -131,8 +131,8 @@ plt.show()
 #
 # | sf_gamma | mean reward, A held | mean reward, otherwise | rank correlation with the one-step exact reward |
 # |---|---|---|---|
-# | 0.9 | 227 | 107 | 0.18 |
-# | 0.5 | 1.54 | 3.16 | 0.62 |
+# | 0.9 | 229 | 106 | 0.18 |
+# | 0.5 | 1.84 | 3.19 | 0.60 |
 #
 # The smoke budget is far too small to show the difference. Holding A is half of the skill, so a
 # reward for it looks like a curriculum; in training it was a trap: on Stacking Box with boxes 1.5

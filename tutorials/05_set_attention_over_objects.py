@@ -19,7 +19,8 @@
 # Every network in COIL (actor, critic, forward model, successor features) reads the factored
 # state the same way ("Implementation Details", Figure 2): the goal objects **A and B are the
 # queries** of a scaled dot-product attention, and **all objects and the agent are keys and
-# values**, projected with shared weights. Two consequences, both checked numerically below:
+# values**. A and B are projected to keys and values by maps of their own; the other $N - 2$ objects
+# and the agent share one map. Two consequences of that sharing, both checked numerically below:
 #
 # 1. the output does not depend on the order of the other $N - 2$ objects (they form a set);
 # 2. the same weights run on any number of objects.
@@ -44,9 +45,13 @@ SHUFFLES = 5 if os.environ.get("COIL_SMOKE") == "1" else 100
 # %% [markdown]
 # ## The encoder
 #
-# Objects are embedded one by one; A's and B's tokens get a learned *role* embedding, so the
-# network knows which is which; then A's and B's tokens attend over every token. The attention is
-# written out in a few lines:
+# Objects are embedded one by one, in the order A, B, then the others; A's and B's tokens get a
+# learned *role* embedding, so the network knows which is which; then A's and B's tokens attend
+# over every token. Attention does not care in which order its keys come, so putting A and B first
+# only lets their own key and value maps run on the first two tokens and the shared map on the
+# rest. (With one map shared by every object, a box that plays no part moved where the trained
+# policy aimed at A: the repository's docs/results.md, "A's and B's own key and value maps".) The
+# attention is written out in a few lines:
 
 # %%
 print(inspect.getsource(SetEncoder.forward))

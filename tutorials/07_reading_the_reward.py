@@ -122,18 +122,19 @@ plt.show()
 # ## Reading it
 #
 # With the full budget (no `COIL_SMOKE`: 30,000 transitions, 4,000 updates, about three minutes
-# on a 2-core CPU) the run stored in this notebook (`python tutorials/execute.py`, 2026-12-21)
+# on a 2-core CPU) the run stored in this notebook (`python tutorials/execute.py`, 2026-12-21, with
+# A's and B's own key and value maps in the set encoder)
 # measured these ratios to the highest mean (3 blocks; Connect-AB and Connect-AB-Only coincide here
 # because a third block connected to A or B while they touch would need a fourth to differ):
 #
 # | label | exact one-step | COIL-Forward | COIL-SF |
 # |---|---:|---:|---:|
-# | No-Event | 0.011 | 0.20 | 0.42 |
-# | Grab-A | 0.32 | 0.61 | 0.61 |
-# | Grab-B | 0 | 0.005 | 0 |
+# | No-Event | 0.011 | 0.20 | 0.44 |
+# | Grab-A | 0.32 | 0.60 | 0.60 |
+# | Grab-B | 0 | 0.002 | 0 |
 # | Connect-AB | 1.0 | 1.0 | 1.0 |
-# | Connect-AX | 0.009 | 0.66 | 0.59 |
-# | Connect-BX | 0.010 | 0.40 | 0.78 |
+# | Connect-AX | 0.009 | 0.67 | 0.50 |
+# | Connect-BX | 0.010 | 0.47 | 0.67 |
 #
 # - **Grab-B is 0** by coil's rule, not by learning: a B the agent holds, or grabs at this step,
 #   is never moved in the counterfactual (it moves with the agent; moving it would intervene on the
@@ -145,10 +146,10 @@ plt.show()
 # - **COIL-Forward** learns that one-step quantity and ranks Connect-AB first, with a blurrier
 #   picture: its model has to guess, from data, where magnetism would have acted.
 # - **COIL-SF** asks whether B changes A's *future* under the policy. Under the pilot, which
-#   always heads for B, it does almost everywhere: holding A (0.61) more than half as much as
+#   always heads for B, it does almost everywhere: holding A (0.60) more than half as much as
 #   touching B, and even after A has connected to the wrong block, because the pilot then carries
 #   the wrong compound to B. At coil's default discount of 0.5 (tutorial 4) the differences it
-#   measures are small (mean rewards 0.03-0.08 here) and No-Event scores 0.42. Before the default changed from
+#   measures are small (mean rewards 0.04-0.08 here) and No-Event scores 0.44. Before the default changed from
 #   0.9, this table read No-Event 0.32, Grab-A 0.80, Connect-AX 0.66 and Connect-BX 0.79: sharper
 #   here, but on Stacking Box that discount paid holding A so well that training learned to hold
 #   it (tutorial 4). The paper's Table 1 comes from a *trained* agent's own policy, for which the
