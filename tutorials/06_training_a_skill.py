@@ -69,7 +69,7 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # ## Train COIL-Forward
 #
 # Two objects (fewer is not easier here: the run stored below reached 0.50 at 40,000 steps, the
-# README's three-object main command 0.22 at 20,000). Learning takes tens of thousands of steps:
+# README's three-object main command 0.38 at 20,000). Learning takes tens of thousands of steps:
 # every second step costs one gradient step of the forward model, the counterfactual reward on the
 # batch ($K = 4$ versions of B per transition) and one SAC step (half a gradient step per env step,
 # coil's default), about 15 ms per env step on one core, so the full budget of 40,000 steps per run
