@@ -17,7 +17,8 @@ reports, from its final checkpoint:
   40 fresh layouts (none within 0.1 of A's footprint, where grabbing, not the direction, matters); the angle between the direction to A and (a) the actor's mean velocity,
   (b) the best of 16 full-speed directions by the critics' min Q (grab as the actor has it), per
   band of distance from A's centre. 0 degrees is a policy that heads straight for A. Also the
-  angle between the best directions of the two critic heads alone: how much of the aim is noise.
+  angle between the best directions of the two critic heads alone: how much of the aim is noise,
+  and how the actor's and the critic's directions lean toward B (``critic_aim``).
 
 A hypothesis is a ``--set SECTION.FIELD=VALUE`` of the run's config (``sac.updates_per_step=1``,
 ``net.hidden=128``); ``--env v0`` trains on the point grab of ``coil/StackingBox-v0``. Runs are
@@ -130,15 +131,18 @@ def angle(u: np.ndarray, v: np.ndarray) -> float:
 @torch.no_grad()
 def critic_aim(agent, env, rng: np.random.Generator) -> dict:
     """Mean angle (degrees) off the direction to A of the actor's velocity and of the critic's best
-    full-speed direction, per band of distance from A, with the cursor holding nothing."""
+    full-speed direction, per band of distance from A, with the cursor holding nothing; and how
+    each leans toward B: the mean of cos(its direction, A to B) - cos(direction to A, A to B), 0
+    for an aim straight at A, positive for one pulled toward B's side."""
     agent.critic.eval()  # normalisation layers, where a probe has them, use their running statistics
     directions = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16, endpoint=False)), np.sin(np.linspace(0, 2 * np.pi, 16, endpoint=False))], 1)
-    errors = {band: ([], [], []) for band in BANDS}
+    errors = {band: ([], [], [], [], []) for band in BANDS}
     lim = sb.ARENA_HALF - sb.AGENT_RADIUS
     for k in range(AIM_LAYOUTS):
         obs, _ = env.reset(seed=FRESH_SEED + EPISODES + k)
         goal, xy = obs["goal"], obs["objects"][:, :2].astype(np.float64)
-        a = int(goal[0])
+        a, b = int(goal[0]), int(goal[1])
+        to_b = (xy[b] - xy[a]) / np.linalg.norm(xy[b] - xy[a])
         for _ in range(AIM_OFFSETS):
             band = BANDS[rng.integers(len(BANDS))]
             offset = rng.uniform(*band) * np.array([np.cos(t := rng.uniform(0, 2 * np.pi)), np.sin(t)])
@@ -154,8 +158,12 @@ def critic_aim(agent, env, rng: np.random.Generator) -> dict:
             errors[band][0].append(angle(action[:2], to_a))
             errors[band][1].append(angle(best, to_a))
             errors[band][2].append(angle(directions[int(q1.argmax())], directions[int(q2.argmax())]))
+            unit = lambda v: v / max(np.linalg.norm(v), 1e-9)  # noqa: E731
+            errors[band][3].append(float((unit(action[:2]) - unit(to_a)) @ to_b))
+            errors[band][4].append(float((best - unit(to_a)) @ to_b))
     return {
-        f"{lo}-{hi}": {"actor": round(statistics.mean(e[0]), 1), "critic": round(statistics.mean(e[1]), 1), "heads": round(statistics.mean(e[2]), 1), "probes": len(e[0])}
+        f"{lo}-{hi}": {"actor": round(statistics.mean(e[0]), 1), "critic": round(statistics.mean(e[1]), 1), "heads": round(statistics.mean(e[2]), 1),
+                       "actor_lean": round(statistics.mean(e[3]), 3), "critic_lean": round(statistics.mean(e[4]), 3), "probes": len(e[0])}  # fmt: skip
         for (lo, hi), e in errors.items()
         if e[0]
     }

@@ -18,7 +18,10 @@ over the last 10 steps) is the policy's *sink*: where it would try to grab A. It
   direction from A to B, over the sinks within reach and over those outside it (0 for a policy
   that aims at A wherever B is; 1 for one whose sinks all lie on A's side that faces B);
 - the deterministic policy's success on the 200 fresh episodes, split by how far the nearest
-  other box starts from A (centre to centre, Chebyshev).
+  other box starts from A (centre to centre, Chebyshev);
+- then, per run, the aim of the actor and of the critic's best direction near A with the cursor
+  holding nothing (``grab_diagnostic.critic_aim``): degrees off the direction to A and the lean
+  toward B, per band of distance from A's centre.
 
 Usage (runs of 3 or more objects)::
 
@@ -36,6 +39,7 @@ import torch
 from coil.envs import stacking_box as sb
 from coil.sweep import FRESH_EPISODES, FRESH_SEED
 from coil.trainer import load_agent, make_env
+from grab_diagnostic import critic_aim
 
 START, SETTLE_STEPS, MEAN_OF, FAR = 1.2, 40, 10, 1.5
 NEAREST_BINS = ((0.0, 1.0), (1.0, 1.5), (1.5, 2.5), (2.5, np.inf))
@@ -117,6 +121,7 @@ def main() -> None:
     bins = " | ".join(f"nearest {lo:g}-{hi:g}" for lo, hi in NEAREST_BINS)
     print(f"| run | step | sinks within reach of A | median spread of a layout's sinks | lean toward B: within reach, outside | success on {FRESH_EPISODES} fresh episodes by the nearest other box's distance from A at the start (episodes: success): {bins} |")
     print("|---|---|---|---|---|" + "---|" * len(NEAREST_BINS))
+    aims = {}
     for run in args.runs:
         agent, config, step = load_agent(run)
         env = make_env(config.train)
@@ -125,6 +130,13 @@ def main() -> None:
         share, spread, lean_in, lean_out = sinks(agent, env, args.layouts, args.moves, np.random.default_rng(0))
         by_bin = " | ".join(f"{n}: {rate:.2f}" for n, rate in success_by_nearest(agent, env))
         print(f"| {run.name} | {step} | {share:.2f} | {spread:.2f} | {lean_in:+.2f}, {lean_out:+.2f} | {by_bin} |", flush=True)
+        aims[run.name] = critic_aim(agent, env, np.random.default_rng(0))
+    bands = next(iter(aims.values())).keys()
+    print("\naim near A, holding nothing: degrees off the direction to A, then the lean toward B, of the actor / the critic's best direction, by distance from A's centre")
+    print("| run | " + " | ".join(bands) + " |\n|---|" + "---|" * len(bands))
+    for name, aim in aims.items():
+        cells = (f"{a['actor']:.0f} / {a['critic']:.0f} deg, {a['actor_lean']:+.2f} / {a['critic_lean']:+.2f}" for a in aim.values())
+        print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
