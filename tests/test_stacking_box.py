@@ -209,7 +209,7 @@ def test_grab_takes_the_topmost_box_and_sliding_off_drops_it_a_level():
     assert abs(obs["objects"][0, 1] - obs["objects"][1, 1]) >= 2 * H
     obs, _, _, _, info = env.step(act())  # released on the floor
     assert info["held"] == -1 and info["support"][0] == -1
-    assert env._boxes[0].active
+    assert env._boxes[0].fixtures[0].filterData.maskBits == sb.BOX_MASK  # simulated again
 
 
 def test_released_over_its_support_settles_back_on_it():
@@ -359,7 +359,7 @@ def test_a_snapshot_with_a_stack_restores_into_a_fresh_env():
     for _ in range(3):
         a = act(0.4, 0.1, 1.0)
         np.testing.assert_allclose(fresh.step(a)[0]["objects"], env.step(a)[0]["objects"], atol=1e-6)
-    assert fresh._support[0] == 1 and not fresh._boxes[0].active
+    assert fresh._support[0] == 1 and fresh._boxes[0].fixtures[0].filterData.maskBits == 0  # lifted: collides with nothing
 
 
 def test_labels_follow_a_stacking_of_a_on_b_step_by_step():
@@ -414,3 +414,23 @@ def test_labels_agree_with_support_and_held_under_long_random_play():
         if trunc:
             obs, info = env.reset()
     assert min(counts.values()) > 0, counts  # every label was seen
+
+
+def test_a_long_lived_env_replays_boxes_pressed_together_exactly():
+    """Box2D orders the contacts it makes by the bodies' broad-phase proxy ids. An env restored
+    into many times (as the simulator oracle's scratch env is) lifted and dropped its boxes in
+    another order than the live one, so the ids, and the order the solver visits three boxes
+    pressed together, differed: the fuzz found a replay 0.005 off. Lifted boxes now keep their
+    bodies, colliding with nothing, and every step rebuilds the contacts."""
+    env, _, _ = make([[-0.8, 0.0], [0.0, 0.0], [0.705, 0.02]], agent=[-0.8, 0.0])
+    replay = gym.make("coil/StackingBox-v1", num_objects=3).unwrapped
+    start = env.get_state()
+    for i in (2, 1, 0, 2):  # restore snapshots that hold each box in turn
+        replay.set_state({**start, "held": i, "held_offset": (0.0, 0.0), "agent_xy": tuple(start["xy"][i])})
+    env.step(act(grab=1.0))  # lift box 0
+    env.step(act(1.0, 0.05, -1.0))  # and throw it at box 1, which rests against box 2
+    for _ in range(12):
+        replay.set_state(env.get_state())
+        a = act(0.3, -0.2)
+        np.testing.assert_array_equal(replay.step(a)[0]["objects"], env.step(a)[0]["objects"])
+    assert env._xy[2, 0] > 0.705 + 0.05  # the push went down the row

@@ -22,6 +22,7 @@ FPS = 10
 DT = 1.0 / FPS
 FLOOR_DAMPING = 4.0  # linear damping of boxes sliding on the floor, 1/s
 BOX_DENSITY = 1.0
+BOX_MASK = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT  # what a box on the floor collides with
 # Footprints must overlap by more than this (in x and in y) to count as overlapping: boxes resting
 # against each other sit about 0.015 apart, and a sliding one may sink a few thousandths in.
 OVERLAP_TOLERANCE = 0.02
@@ -138,7 +139,10 @@ class StackingBoxEnv(ObjectEnv):
     ## Replay
     ``env.unwrapped.get_state()`` returns a snapshot and ``set_state(state)`` restores it, on this
     env or on another one of the same version made with the same arguments: stepping from the
-    restored state repeats the original's observations.
+    restored state repeats the original's observations, bit for bit. (Until 2026-12-21 a lifted
+    box's body was switched off, which gave it a new broad-phase id when it landed; an env restored
+    into many times then ordered the contacts of boxes pressed together unlike the live one, and a
+    fuzz of 100,000 steps found one replay 0.005 off. The rules are unchanged.)
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": FPS}
@@ -162,13 +166,13 @@ class StackingBoxEnv(ObjectEnv):
             # bullet: continuous collision between boxes, so a box thrown at 0.3 units per step
             # stops at the other's face instead of sinking into it for a step
             body = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False, linearDamping=FLOOR_DAMPING, bullet=True)
-            mask = physics.CATEGORY_WALL | physics.CATEGORY_OBJECT
             body.CreatePolygonFixture(
-                box=(self.half, self.half), density=BOX_DENSITY, friction=0.3, categoryBits=physics.CATEGORY_OBJECT, maskBits=mask
+                box=(self.half, self.half), density=BOX_DENSITY, friction=0.3, categoryBits=physics.CATEGORY_OBJECT, maskBits=BOX_MASK
             )
             self._boxes.append(body)
         self._agent = world.CreateDynamicBody(position=(0.0, 0.0), fixedRotation=True, allowSleep=False)
         self._agent.CreateCircleFixture(radius=AGENT_RADIUS, density=1.0, categoryBits=physics.CATEGORY_AGENT, maskBits=physics.CATEGORY_WALL)
+        self._bodies = [*self._boxes, self._agent]
         n = self.num_objects
         # One row per box, the observation's columns in float64. Floor boxes are read back from
         # Box2D after every step; for lifted boxes (held or stacked) these rows are the truth.
@@ -193,9 +197,9 @@ class StackingBoxEnv(ObjectEnv):
         """Write the bookkeeping into Box2D: floor boxes are simulated, lifted ones are not."""
         self._restack()
         for i, body in enumerate(self._boxes):
-            body.active = self._on_floor(i)
             body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
             body.linearVelocity = (float(self._vel[i, 0]), float(self._vel[i, 1]))
+            self._simulate(i, self._on_floor(i))
         self._agent.transform = (self._agent_xy, 0.0)
         self._agent.linearVelocity = self._agent_vel
         physics.after_teleport(self._world)
@@ -238,6 +242,18 @@ class StackingBoxEnv(ObjectEnv):
             i = above[i]
         return i
 
+    def _simulate(self, i: int, on: bool) -> None:
+        """Box i on the floor, simulated, or lifted: then its body stays, still and colliding with
+        nothing. No body is ever switched off, so none loses the broad-phase proxy id it was built
+        with; Box2D orders new contacts by those ids, and with the contacts rebuilt before every
+        step (``physics.refresh_contacts``) a live world and a restored one solve them alike."""
+        fixture = self._boxes[i].fixtures[0]
+        category = fixture.filterData
+        category.maskBits = BOX_MASK if on else 0
+        fixture.filterData = category  # Box2D re-filters the body's contacts
+        if not on:
+            self._boxes[i].linearVelocity = (0.0, 0.0)
+
     def _release(self, vx: float, vy: float) -> None:
         i, self._held = self._held, -1
         self._touching = frozenset()
@@ -245,7 +261,7 @@ class StackingBoxEnv(ObjectEnv):
             self._xy[i] = self._xy[self._support[i]]
         else:  # on the floor, with the cursor's velocity
             body = self._boxes[i]
-            body.active = True
+            self._simulate(i, True)
             body.transform = ((float(self._xy[i, 0]), float(self._xy[i, 1])), 0.0)
             body.linearVelocity = (vx, vy)
         self._restack()
@@ -260,7 +276,7 @@ class StackingBoxEnv(ObjectEnv):
         i = int(max(under, key=lambda k: (z[k], -nearest[k], -k)))
         self._held = i
         self._held_offset = (self._xy[i, 0] - ax, self._xy[i, 1] - ay)
-        self._boxes[i].active = False
+        self._simulate(i, False)
         self._touching = frozenset(self._below(i))  # the stack it rests on is not "moved against"
         self._restack()
 
@@ -292,6 +308,9 @@ class StackingBoxEnv(ObjectEnv):
 
         self._agent.linearVelocity = (vx, vy)
         before = self._agent_xy
+        # every step starts from contacts rebuilt from the poses alone, as after set_state, so that
+        # the solver visits them in the same order in a live world and a restored one
+        physics.refresh_contacts(self._world, self._bodies)
         self._world.Step(DT, physics.VELOCITY_ITERATIONS, physics.POSITION_ITERATIONS)
         p, v = physics.get_position(self._agent), physics.get_velocity(self._agent)
         self._agent_xy = (physics.vec_x(p), physics.vec_y(p))
