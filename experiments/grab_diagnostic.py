@@ -71,27 +71,8 @@ def side_by_side(env_class):
     return SideBySide
 
 
-class ReachColumn(sb.StackingBoxEnv):
-    """v1 with one more observation column per box: how far the cursor's disc is from being able to
-    grab it (the footprint gap minus the grab radius; <= 0 within reach). The probe ``--env v1r``
-    of a sharper input for the edge of reach, where the critic's aim leans toward B
-    (docs/results.md)."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        box = self.observation_space["objects"]
-        low, high = np.column_stack([box.low, np.full(len(box.low), -self.grab_radius)]), np.column_stack([box.high, np.full(len(box.high), 4 * sb.ARENA_HALF)])
-        self.observation_space["objects"] = type(box)(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-
-    def _observation(self):
-        obs = super()._observation()
-        gap = sb.footprint_gap(self._xy - self._agent_xy, self.half) - self.grab_radius  # (N,)
-        obs["objects"] = np.column_stack([obs["objects"], gap]).astype(np.float32)
-        return obs
-
-
-ENVS = {"v1": "coil/StackingBoxPair-v1", "v0": "coil/StackingBoxPair-v0", "v1r": "coil/StackingBoxPairReach-v1"}
-for version, env_class in (("v1", sb.StackingBoxEnv), ("v0", sb.StackingBoxV0Env), ("v1r", ReachColumn)):
+ENVS = {"v1": "coil/StackingBoxPair-v1", "v0": "coil/StackingBoxPair-v0"}
+for version, env_class in (("v1", sb.StackingBoxEnv), ("v0", sb.StackingBoxV0Env)):
     register(id=ENVS[version], entry_point=side_by_side(env_class), max_episode_steps=100, kwargs={"num_objects": 2, "object_scale": 1.0})
 
 
