@@ -138,6 +138,7 @@ def critic_aim(agent, env, rng: np.random.Generator) -> dict:
     directions = np.stack([np.cos(np.linspace(0, 2 * np.pi, 16, endpoint=False)), np.sin(np.linspace(0, 2 * np.pi, 16, endpoint=False))], 1)
     errors = {band: ([], [], [], [], []) for band in BANDS}
     lim = sb.ARENA_HALF - sb.AGENT_RADIUS
+    unit = lambda v: v / max(np.linalg.norm(v), 1e-9)  # noqa: E731
     for k in range(AIM_LAYOUTS):
         obs, _ = env.reset(seed=FRESH_SEED + EPISODES + k)
         goal, xy = obs["goal"], obs["objects"][:, :2].astype(np.float64)
@@ -158,7 +159,6 @@ def critic_aim(agent, env, rng: np.random.Generator) -> dict:
             errors[band][0].append(angle(action[:2], to_a))
             errors[band][1].append(angle(best, to_a))
             errors[band][2].append(angle(directions[int(q1.argmax())], directions[int(q2.argmax())]))
-            unit = lambda v: v / max(np.linalg.norm(v), 1e-9)  # noqa: E731
             errors[band][3].append(float((unit(action[:2]) - unit(to_a)) @ to_b))
             errors[band][4].append(float((best - unit(to_a)) @ to_b))
     return {

@@ -3,7 +3,8 @@
 Every network reads the factored state through scaled dot-product attention (Vaswani et al. 2017):
 the goal objects A and B are the queries, and all objects and the agent are keys and values: A and B
 under key and value maps of their own, the other N - 2 objects and the agent under one shared map,
-so the output is invariant to the order of the other objects and the same weights run on any N. Heads on that encoder give the SAC actor and twin critic, the forward model
+so the output is invariant to the order of the other objects and the same weights run on any N.
+Heads on that encoder give the SAC actor and twin critic, the forward model
 (COIL-Forward, Forward-Curiosity) and the entity-centric successor features (COIL-SF, SID). Plain
 MLP encoders stand in for ordinary Box-observation environments.
 """
