@@ -24,7 +24,7 @@ import sys
 import torch
 
 import coil.trainer
-from coil.nets import adam, polyak_update
+from coil.nets import polyak_update
 from coil.sac import SAC
 import grab_diagnostic
 
@@ -38,7 +38,6 @@ class TD3(SAC):
         super().__init__(*args, **kwargs)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.actor_target_params = list(self.actor_target.parameters())
-        self.actor_opt = adam(self.actor_params, self.config.lr_actor)
 
     @property
     def alpha(self) -> torch.Tensor:
