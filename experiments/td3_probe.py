@@ -44,7 +44,7 @@ class TD3(SAC):
         return torch.zeros((), device=self.device)
 
     def mean_action(self, actor, features: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(actor.distribution(features)[0])  # (B, A)
+        return actor(features, deterministic=True)[0]  # tanh(mu): (B, A)
 
     def noise(self, like: torch.Tensor, scale: float) -> torch.Tensor:
         return scale * torch.randn(like.shape, generator=self.generator, device=like.device, dtype=like.dtype)
