@@ -112,8 +112,13 @@ std::vector<Connection> find_connections(const std::vector<Square>& squares, con
             const double overlap = shared / (2.0 * std::min(a.half, b.half));
             if (overlap < tol.min_overlap) continue;
 
-            // Snap: turn b parallel to a and slide it along the normal until the edges meet.
-            const Vec snapped_local = (a.half + b.half) * normal + dot(local, tangent) * tangent;
+            // Snap: turn b parallel to a and slide it along the normal until the edges meet. The
+            // turn moves b's edge along a's by up to b.half * (|sin delta| + 1 - cos delta), so with a
+            // small min_overlap and a large misalignment the snapped edges could share nothing (meet
+            // corner to corner, or miss): such a pair stays apart, and every snap ends flush.
+            const double slide = dot(local, tangent);
+            if (std::min(a.half, slide + b.half) - std::max(-a.half, slide - b.half) <= 0.0) continue;
+            const Vec snapped_local = (a.half + b.half) * normal + slide * tangent;
             const Vec snapped{a.x + ca * snapped_local.x - sa * snapped_local.y,
                               a.y + sa * snapped_local.x + ca * snapped_local.y};
             out.push_back({i, j, snapped.x, snapped.y, b.angle - delta, gap, overlap});

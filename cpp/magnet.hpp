@@ -20,7 +20,8 @@ struct Tolerances {
     double angle;        // largest misalignment of the facing edges, radians, in [0, pi/4]
     double gap;          // largest distance between the squares, world units, >= 0
     double min_overlap;  // smallest shared length of the facing edges, as a fraction of the
-                         // shorter edge, in [0, 1]; some length is always needed (0 included)
+                         // shorter edge, in [0, 1]; some length is always needed (0 included),
+                         // both as the edges are and once snapped
 };
 
 // A pair (i, j), i < j, whose facing edges qualify, and the pose that puts j flush against i.

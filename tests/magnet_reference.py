@@ -88,13 +88,19 @@ def pair_metrics(sa: np.ndarray, sb: np.ndarray) -> dict:
     overlap = max(0.0, shared) / (2 * min(sa[3], sb[3]))
     along = (cb - ca) @ n
     snapped_xy = ca + (sa[3] + sb[3]) * n + ((cb - ca) @ t) * t
+    snapped = np.array([*snapped_xy, sb[2] + turn])
+    # the snapped square's facing face: its two corners nearest to a along n, as above
+    qs = corners(np.array([*snapped, sb[3]]))
+    lo, hi = np.sort(qs[np.argsort(qs @ n)[:2]] @ t - ca @ t)
+    snapped_shared = min(sa[3], hi) - max(-sa[3], lo)
     return {
         "misalignment": misalignment,
         "distance": distance(sa, sb),
         "overlap": overlap,
         "shared": shared,
         "along": along,
-        "snapped": np.array([*snapped_xy, sb[2] + turn]),
+        "snapped": snapped,
+        "snapped_shared": snapped_shared,
     }
 
 
@@ -105,4 +111,5 @@ def connects(m: dict, sa, sb, angle_tol: float, gap_tol: float, min_overlap: flo
         and m["distance"] <= gap_tol
         and m["shared"] > 0  # corners meeting share no edge, whatever min_overlap
         and m["overlap"] >= min_overlap
+        and m["snapped_shared"] > 0  # the snap must leave the edges flush, not corner to corner
     )

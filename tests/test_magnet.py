@@ -68,6 +68,7 @@ def reference_connections(squares, angle_tol, gap_tol, min_overlap):
                 abs(m["distance"] - gap_tol),
                 abs(m["overlap"] - min_overlap),
                 abs(m["shared"]),  # the facing edges just touching at their ends
+            abs(m["snapped_shared"]),  # the same, once snapped
             ]
             if min(margins) < 1e-7:
                 return None
@@ -138,8 +139,10 @@ def test_snapped_pose_is_flush_and_parallel(pair, tol):
         snapped = np.array([*pose, sb[3]])
         assert box2d_distance(sa, snapped) < 2e-5
         assert abs(math.remainder(snapped[2] - sa[2], math.pi / 2)) < 1e-9
-        # flush and parallel, so it connects with no tolerance at all
-        assert len(find_connections(np.stack([sa, snapped]), 1e-9, 1e-6, 0.0).pairs) == 1
+        # flush and parallel, so it connects with no tolerance at all (unless the snapped edges
+        # share so little that rounding decides)
+        if ref.pair_metrics(sa, snapped)["shared"] > 1e-9:
+            assert len(find_connections(np.stack([sa, snapped]), 1e-9, 1e-6, 0.0).pairs) == 1
 
 
 def test_parallel_squares_within_the_gap_connect():
@@ -172,6 +175,35 @@ def test_squares_meeting_corner_to_corner_never_connect():
     corner = np.array([[0.0, 0.0, 0.0, 0.53125], [0.65625, 0.625, 0.0, 0.0625]])
     assert len(find_connections(corner, 0.0, 0.125, 0.0).pairs) == 0
     assert len(find_connections(corner, 0.4, 0.15, 0.0).pairs) == 0
+
+
+def test_a_snap_that_would_end_corner_to_corner_does_not_connect():
+    # the cases Hypothesis found: b turned by 0.25, its edge overlapping a's, but the snap (which
+    # keeps b's centre's offset along the edge) would put it just past a's corner, or exactly on it
+    a = [0.0, 0.0, 0.0, 0.0546875]
+    for b in ([0.16796875, 0.109375, 0.25, 0.05078125], [0.109375, 0.109375, 0.25, 0.0546875]):
+        pair = np.array([a, b])
+        m = ref.pair_metrics(pair[0], pair[1])
+        assert m["shared"] > 0 and m["snapped_shared"] < 1e-12
+        assert len(find_connections(pair, 0.25, 0.125, 0.0).pairs) == 0
+
+
+def test_default_tolerances_always_snap_flush():
+    # Magnetic Blocks' defaults (10 degrees, half the edge) leave a wide margin: the snap moves each
+    # end of b's edge by at most half * (sin 10 + 1 - cos 10) = 0.19 half, against a shared length of
+    # at least one half
+    rng = np.random.default_rng(0)
+    half, tol = 0.5, (math.radians(10.0), 0.075, 0.5)
+    snapped = 0
+    for _ in range(2000):
+        face, slide = rng.integers(4), rng.uniform(-1.1, 1.1) * 2 * half
+        n = np.array([math.cos(face * math.pi / 2), math.sin(face * math.pi / 2)])
+        b = [*((2 * half + rng.uniform(-0.02, 0.07)) * n + slide * np.array([-n[1], n[0]])), rng.uniform(-0.2, 0.2), half]
+        pair = np.array([[0.0, 0.0, 0.0, half], b])
+        for pose in find_connections(pair, *tol).poses:
+            assert ref.pair_metrics(pair[0], np.array([*pose, half]))["shared"] >= 0.6 * half
+            snapped += 1
+    assert snapped > 500  # the layouts above mostly connect
 
 
 def test_small_block_against_large_one_uses_the_shorter_edge():

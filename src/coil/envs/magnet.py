@@ -40,7 +40,9 @@ def find_connections(squares, angle_tol: float, gap_tol: float, min_overlap: flo
             quarter-turn symmetry, so misalignment is measured modulo 90 degrees.
         gap_tol: largest distance between the two squares (world units).
         min_overlap: smallest shared length of the facing edges, as a fraction of the shorter
-            edge, in [0, 1].
+            edge, in [0, 1]. Some shared length is always needed, both as the edges are and
+            once snapped (a large misalignment with a small ``min_overlap`` could otherwise snap
+            two squares corner to corner).
 
     Returns:
         A :class:`Connections` with one row per qualifying pair, ordered by (i, j).
