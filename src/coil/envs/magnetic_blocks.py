@@ -274,7 +274,6 @@ class MagneticBlocksEnv(ObjectEnv):
             p = body.position
             dx, dy = p.x - centre[0], p.y - centre[1]
             body.transform = ((target[0] + c * dx - s * dy, target[1] + s * dx + c * dy), body.angle + turn)
-        physics.after_teleport(self._world)
         self._read_bodies()
 
     def step(self, action):
@@ -333,7 +332,6 @@ class MagneticBlocksEnv(ObjectEnv):
         for body, (x, y, a) in zip(self._blocks, objects):
             body.transform = ((float(x), float(y)), float(a))
         self._agent.transform = ((float(agent[0]), float(agent[1])), float(agent[2]) if len(agent) == 3 else 0.0)
-        physics.after_teleport(self._world)
         self._read_bodies()
         self._events_changed()
 
@@ -410,7 +408,6 @@ class MagneticBlocksEnv(ObjectEnv):
                 self._grab_joint = joint
             else:
                 self._welds[(a, b)] = joint
-        physics.after_teleport(self._world)
         self._read_bodies()
         self._events_changed()
 

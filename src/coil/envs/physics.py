@@ -57,15 +57,6 @@ def make_world(arena_half: float, wall_thickness: float = 0.5) -> b2.world:
     return world
 
 
-def after_teleport(world: b2.world) -> None:
-    """Let the broad phase see bodies that were moved by hand before the next ``Step``.
-
-    Box2D's step looks for new contact pairs after it has moved the bodies; asking for them now
-    gives a restored world the contact set that the original had found at the end of its last step.
-    """
-    world.contactManager.FindNewContacts()
-
-
 def refresh_contacts(world: b2.world, bodies) -> None:
     """Give ``bodies`` fresh broad-phase proxies and contacts, as a world just built would have them.
 

@@ -202,7 +202,6 @@ class StackingBoxEnv(ObjectEnv):
             self._simulate(i, self._on_floor(i))
         self._agent.transform = (self._agent_xy, 0.0)
         self._agent.linearVelocity = self._agent_vel
-        physics.after_teleport(self._world)
 
     def _overlap_area(self, i: int, j: int) -> float:
         """Area shared by the footprints of boxes i and j; 0 unless they overlap by more than
