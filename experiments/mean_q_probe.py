@@ -10,20 +10,34 @@ smears the edge, a learner that averages the heads instead should reach and grab
 
 This patches ``coil.sac``'s two loss functions for this process only, so that both use the mean of
 the two heads (the target then being that of a single critic fitted twice, the overestimation that
-clipped double Q guards against left in), then runs ``grab_diagnostic.py`` as usual. Usage (the
-record goes to ``experiments/results/grab_diagnostic/mean-q/``, or ``--tag``'s)::
+clipped double Q guards against left in), then runs ``grab_diagnostic.py`` as usual (the record
+goes to ``experiments/results/grab_diagnostic/mean-q/``, or ``--tag``'s). With ``--run`` it instead
+trains, patched, the config of a campaign run (its ``config.json``; resumable, for up to
+``--minutes``) in ``experiments/results/mean_q_campaign/`` under the run's name, and once finished
+evaluates it on the campaign report's 200 fresh episodes (``coil.sweep.fresh_success``). Usage::
 
     python experiments/mean_q_probe.py --env v1 --seeds 0 1
+    python experiments/mean_q_probe.py --run benchmarks/results/stacking_box_runs/3obj-oracle-s0 [--minutes 60]
 """
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import json
 import sys
+import time
+from pathlib import Path
 
 import torch
 
 import coil.sac
 import grab_diagnostic
+from coil.config import RunConfig
+from coil.sweep import fresh_success
+from coil.trainer import CHECKPOINT, train
+
+CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "mean_q_campaign"
 
 
 def mean_q_loss(ac, batch, reward):
@@ -46,8 +60,38 @@ def mean_q_actor_loss(ac, features):
     return (ac.alpha * logp - 0.5 * (q1 + q2)).mean(), logp.detach()
 
 
+class OutOfTime(Exception):
+    pass
+
+
+def train_campaign_run(source: Path, minutes: float | None) -> None:
+    """``source``'s config, patched, in ``CAMPAIGN_OUT``; stops at a checkpoint after ``minutes``."""
+    config = RunConfig.from_dict(json.loads((source / "config.json").read_text()))
+    out = CAMPAIGN_OUT / source.name
+    config = dataclasses.replace(config, train=dataclasses.replace(config.train, out=str(out)))
+    deadline = None if minutes is None else time.monotonic() + 60 * minutes
+
+    def stop_when_late(row: dict) -> None:  # called once each checkpoint is written
+        if deadline is not None and time.monotonic() > deadline:
+            raise OutOfTime
+
+    try:
+        train(config, resume=(out / CHECKPOINT).exists(), on_evaluation=stop_when_late)
+    except OutOfTime:
+        print(f"{out.name}: stopped at a checkpoint after {minutes} minutes", flush=True)
+        return
+    print(out.name, "200 fresh episodes, deterministic / sampled:", fresh_success(out), flush=True)
+
+
 def main() -> None:
     coil.sac.compute_loss_q, coil.sac.compute_loss_pi = mean_q_loss, mean_q_actor_loss
+    if "--run" in sys.argv:
+        parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+        parser.add_argument("--run", type=Path, required=True, help="a campaign run's directory, whose config.json is trained")
+        parser.add_argument("--minutes", type=float, default=None)
+        args = parser.parse_args()
+        train_campaign_run(args.run, args.minutes)
+        return
     if "--tag" not in sys.argv:
         sys.argv += ["--tag", "mean-q"]
     grab_diagnostic.main()
