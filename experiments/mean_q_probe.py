@@ -72,7 +72,7 @@ def train_campaign_run(source: Path, minutes: float | None) -> None:
     deadline = None if minutes is None else time.monotonic() + 60 * minutes
 
     def stop_when_late(row: dict) -> None:  # called once each checkpoint is written
-        if deadline is not None and time.monotonic() > deadline:
+        if deadline is not None and time.monotonic() > deadline and row["step"] < config.train.steps:
             raise OutOfTime
 
     try:
