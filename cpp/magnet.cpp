@@ -53,6 +53,9 @@ bool intersect(const std::array<Vec, 4>& p, const std::array<Vec, 4>& q) {
     return true;
 }
 
+// Length that a's edge [-half, half] shares with the span [lo, hi] along it; <= 0 where none.
+double shared_length(double half, double lo, double hi) { return std::min(half, hi) - std::max(-half, lo); }
+
 // Misalignment of b relative to a, folded into [-pi/4, pi/4] by the square's quarter-turn symmetry.
 double relative_angle(double a, double b) {
     const double d = b - a;
@@ -107,7 +110,7 @@ std::vector<Connection> find_connections(const std::vector<Square>& squares, con
             const Vec mid = local + b.half * nb;
             const double t0 = dot(mid - b.half * tb, tangent);
             const double t1 = dot(mid + b.half * tb, tangent);
-            const double shared = std::min(a.half, std::max(t0, t1)) - std::max(-a.half, std::min(t0, t1));
+            const double shared = shared_length(a.half, std::min(t0, t1), std::max(t0, t1));
             if (shared <= 0.0) continue;  // corners meeting share no edge, whatever min_overlap
             const double overlap = shared / (2.0 * std::min(a.half, b.half));
             if (overlap < tol.min_overlap) continue;
@@ -117,7 +120,7 @@ std::vector<Connection> find_connections(const std::vector<Square>& squares, con
             // small min_overlap and a large misalignment the snapped edges could share nothing (meet
             // corner to corner, or miss): such a pair stays apart, and every snap ends flush.
             const double slide = dot(local, tangent);
-            if (std::min(a.half, slide + b.half) - std::max(-a.half, slide - b.half) <= 0.0) continue;
+            if (shared_length(a.half, slide - b.half, slide + b.half) <= 0.0) continue;
             const Vec snapped_local = (a.half + b.half) * normal + slide * tangent;
             const Vec snapped{a.x + ca * snapped_local.x - sa * snapped_local.y,
                               a.y + sa * snapped_local.x + ca * snapped_local.y};

@@ -80,19 +80,20 @@ def pair_metrics(sa: np.ndarray, sb: np.ndarray) -> dict:
     fb = int(np.argmin(nb @ n))  # b's face that looks back at a
     turn = float(np.arctan2(_cross(-nb[fb], n), -nb[fb] @ n))  # from b's face normal to a's
     misalignment = abs(turn)
-    # the two corners of b's facing face are the two closest to a along n
-    qb = corners(sb)
-    face = qb[np.argsort(qb @ n)[:2]]
-    lo, hi = np.sort(face @ t - ca @ t)
-    shared = min(sa[3], hi) - max(-sa[3], lo)  # negative where the edges share no length
+
+    def shared_with_a(square: np.ndarray) -> float:
+        """Length of a's facing edge that square's facing face covers, negative where none: that
+        face's corners are the square's two closest to a along n."""
+        q = corners(square)
+        lo, hi = np.sort(q[np.argsort(q @ n)[:2]] @ t - ca @ t)
+        return min(sa[3], hi) - max(-sa[3], lo)
+
+    shared = shared_with_a(sb)
     overlap = max(0.0, shared) / (2 * min(sa[3], sb[3]))
     along = (cb - ca) @ n
     snapped_xy = ca + (sa[3] + sb[3]) * n + ((cb - ca) @ t) * t
     snapped = np.array([*snapped_xy, sb[2] + turn])
-    # the snapped square's facing face: its two corners nearest to a along n, as above
-    qs = corners(np.array([*snapped, sb[3]]))
-    lo, hi = np.sort(qs[np.argsort(qs @ n)[:2]] @ t - ca @ t)
-    snapped_shared = min(sa[3], hi) - max(-sa[3], lo)
+    snapped_shared = shared_with_a(np.array([*snapped, sb[3]]))
     return {
         "misalignment": misalignment,
         "distance": distance(sa, sb),

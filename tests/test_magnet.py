@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 import magnet_reference as ref
 from coil import _magnet
 from coil.envs.magnet import find_connections, square_distance
+from coil.envs.magnetic_blocks import ANGLE_TOLERANCE, BLOCK_HALF, GAP_TOLERANCE, MIN_EDGE_OVERLAP
 from coil.envs.physics import b2
 
 finite = dict(allow_nan=False, allow_infinity=False)
@@ -68,7 +69,7 @@ def reference_connections(squares, angle_tol, gap_tol, min_overlap):
                 abs(m["distance"] - gap_tol),
                 abs(m["overlap"] - min_overlap),
                 abs(m["shared"]),  # the facing edges just touching at their ends
-            abs(m["snapped_shared"]),  # the same, once snapped
+                abs(m["snapped_shared"]),  # the same, once snapped
             ]
             if min(margins) < 1e-7:
                 return None
@@ -193,12 +194,13 @@ def test_default_tolerances_always_snap_flush():
     # end of b's edge by at most half * (sin 10 + 1 - cos 10) = 0.19 half, against a shared length of
     # at least one half
     rng = np.random.default_rng(0)
-    half, tol = 0.5, (math.radians(10.0), 0.075, 0.5)
+    half, tol = BLOCK_HALF, (ANGLE_TOLERANCE, GAP_TOLERANCE, MIN_EDGE_OVERLAP)
     snapped = 0
     for _ in range(2000):
         face, slide = rng.integers(4), rng.uniform(-1.1, 1.1) * 2 * half
         n = np.array([math.cos(face * math.pi / 2), math.sin(face * math.pi / 2)])
-        b = [*((2 * half + rng.uniform(-0.02, 0.07)) * n + slide * np.array([-n[1], n[0]])), rng.uniform(-0.2, 0.2), half]
+        along = 2 * half + rng.uniform(-0.02, GAP_TOLERANCE)
+        b = [*(along * n + slide * np.array([-n[1], n[0]])), rng.uniform(-0.2, 0.2), half]
         pair = np.array([[0.0, 0.0, 0.0, half], b])
         for pose in find_connections(pair, *tol).poses:
             assert ref.pair_metrics(pair[0], np.array([*pose, half]))["shared"] >= 0.6 * half
