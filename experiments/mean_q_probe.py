@@ -8,9 +8,9 @@ heads' best directions 34 degrees apart at 0.35-0.6 from A's centre, against 26-
 8 seeds), exactly where "step in and grab" is worth more than "keep off". If the pessimism is what
 smears the edge, a learner that averages the heads instead should reach and grab more precisely.
 
-This patches ``coil.sac``'s two loss functions for this process only, so that both use the mean of
-the two heads (the target then being that of a single critic fitted twice, the overestimation that
-clipped double Q guards against left in), then runs ``grab_diagnostic.py`` as usual (the record
+This patches ``coil.sac.twin_min``, which both losses call, for this process only, so that both
+use the mean of the two heads (the target then being that of a single critic fitted twice, the
+overestimation that clipped double Q guards against left in), then runs ``grab_diagnostic.py`` as usual (the record
 goes to ``experiments/results/grab_diagnostic/mean-q/``, or ``--tag``'s). With ``--run`` it instead
 trains, patched, the config of a campaign run (its ``config.json``; resumable, for up to
 ``--minutes``) in ``experiments/results/mean_q_campaign/`` under the run's name, and once finished
@@ -40,24 +40,9 @@ from coil.trainer import CHECKPOINT, train
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "mean_q_campaign"
 
 
-def mean_q_loss(ac, batch, reward):
-    """``coil.sac.compute_loss_q`` with the mean of the target heads in place of their minimum."""
-    alpha, gamma = ac.alpha, ac.config.gamma
-    with torch.no_grad():
-        a_next, logp_next = ac.actor(ac.critic.encoder(batch.next_obs), generator=ac.generator)
-        q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)
-        target = reward + gamma * (1.0 - batch.done) * (0.5 * (q1_t + q2_t) - alpha * logp_next)
-    features = ac.critic.encoder(batch.obs)
-    q1, q2 = ac.critic.heads(features, batch.action)
-    loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
-    return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
-
-
-def mean_q_actor_loss(ac, features):
-    """``coil.sac.compute_loss_pi`` with the mean of the heads in place of their minimum."""
-    action, logp = ac.actor(features, generator=ac.generator)
-    q1, q2 = ac.critic.heads(features, action)
-    return (ac.alpha * logp - 0.5 * (q1 + q2)).mean(), logp.detach()
+def twin_mean(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
+    """In place of ``coil.sac.twin_min``: the mean of the twin critics' estimates."""
+    return 0.5 * (q1 + q2)
 
 
 class OutOfTime(Exception):
@@ -84,7 +69,7 @@ def train_campaign_run(source: Path, minutes: float | None) -> None:
 
 
 def main() -> None:
-    coil.sac.compute_loss_q, coil.sac.compute_loss_pi = mean_q_loss, mean_q_actor_loss
+    coil.sac.twin_min = twin_mean
     if "--run" in sys.argv:
         parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
         parser.add_argument("--run", type=Path, required=True, help="a campaign run's directory, whose config.json is trained")

@@ -36,6 +36,12 @@ def observation_dims(observation_space) -> tuple[str, tuple[int, int, int]]:
     raise ValueError(f"coil's SAC takes coil Dict observations or a Box, got {observation_space}")
 
 
+def twin_min(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
+    """How the twin critics' estimates combine, in the critics' target and in the actor's loss:
+    the smaller one (clipped double Q, Fujimoto et al. 2018), against overestimation."""
+    return torch.min(q1, q2)
+
+
 def compute_loss_q(ac: "SAC", batch: Batch, reward: torch.Tensor):
     """Soft Bellman error of both critics against the clipped double-Q target (Haarnoja et al.
     2018, eq. 5 with twin critics): r + gamma (1 - d) (min Q_targ(s', a') - alpha log pi(a'|s')),
@@ -45,7 +51,7 @@ def compute_loss_q(ac: "SAC", batch: Batch, reward: torch.Tensor):
     with torch.no_grad():
         a_next, logp_next = ac.actor(ac.critic.encoder(batch.next_obs), generator=ac.generator)  # (B, A), (B,)
         q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)  # (B,) each
-        target = reward + gamma * (1.0 - batch.done) * (torch.min(q1_t, q2_t) - alpha * logp_next)  # (B,)
+        target = reward + gamma * (1.0 - batch.done) * (twin_min(q1_t, q2_t) - alpha * logp_next)  # (B,)
     features = ac.critic.encoder(batch.obs)  # (B, F)
     q1, q2 = ac.critic.heads(features, batch.action)
     loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
@@ -57,7 +63,7 @@ def compute_loss_pi(ac: "SAC", features: torch.Tensor):
     detached state features. Returns the loss and log pi of the sampled actions."""
     action, logp = ac.actor(features, generator=ac.generator)
     q1, q2 = ac.critic.heads(features, action)
-    return (ac.alpha * logp - torch.min(q1, q2)).mean(), logp.detach()
+    return (ac.alpha * logp - twin_min(q1, q2)).mean(), logp.detach()
 
 
 def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entropy: float) -> torch.Tensor:
