@@ -12,7 +12,7 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
-from coil.sac import SAC, compute_loss_pi, compute_loss_q, polyak_update
+from coil.sac import SAC, compute_loss_pi, compute_loss_q, polyak_update, twin_mean
 
 SMALL = NetConfig(hidden=32, heads=2, mlp_layers=2)
 
@@ -137,6 +137,31 @@ def test_the_policy_loss_trains_the_actor_only_and_the_critic_loss_the_shared_en
     assert all(p.grad is not None for p in agent.critic.encoder.parameters())
 
 
+def test_the_twin_critics_combine_by_their_mean_in_the_target_and_the_actor_loss():
+    """Raising one head's output by d moves the critics' target by gamma (1 - done) d / 2 and the
+    actor's loss by -d / 2: the mean of the heads, where clipped double Q's minimum would move
+    them by 0 or d (``sac.twin_mean``; docs/results.md on why)."""
+    env, buf = collect("coil/StackingBox-v1", 300)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=64), SMALL, seed=0)
+    batch = buf.sample(64, np.random.default_rng(0))
+    batch = batch._replace(action=agent.to_unit_action(batch.action))
+    start, d = agent.generator.get_state(), 0.8
+
+    def losses():
+        agent.generator.set_state(start)
+        _, features, info = compute_loss_q(agent, batch, batch.reward)
+        return info["q_target"].item(), compute_loss_pi(agent, features)[0].item()
+
+    target, loss_pi = losses()
+    with torch.no_grad():
+        agent.critic_target.q2[-1].bias += d
+        agent.critic.q2[-1].bias += d
+    shifted_target, shifted_loss_pi = losses()
+    expected = agent.config.gamma * d / 2 * (1 - batch.done).mean().item()
+    assert shifted_target - target == pytest.approx(expected, abs=1e-5)
+    assert shifted_loss_pi - loss_pi == pytest.approx(-d / 2, abs=1e-5)
+
+
 def test_sac_runs_on_magnetic_blocks_observations():
     env, buf = collect("coil/MagneticBlocks-v0", 200)
     agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16), SMALL, seed=0)
@@ -195,7 +220,7 @@ def fitted_one_state_critic() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
         features = agent.critic.encoder(obs)
         mean = agent.actor(features, deterministic=True)[0][0, 0]
         samples, logp = agent.actor(features.expand(100_000, -1), generator=torch.Generator().manual_seed(1))
-        q = torch.min(*agent.critic(type(obs)(*(t.expand(41, *t.shape[1:]) for t in obs)), grid[:, None]))
+        q = twin_mean(*agent.critic(type(obs)(*(t.expand(41, *t.shape[1:]) for t in obs)), grid[:, None]))
     mean_policy = reward(grid) + gamma * reward(mean) / (1 - gamma)
     sampled_policy = reward(grid) + gamma * (reward(samples[:, 0]).mean() - alpha * logp.mean()) / (1 - gamma)
     return q, mean_policy, sampled_policy

@@ -184,9 +184,10 @@ class Actor(nn.Module):
 
 
 class TwinCritic(nn.Module):
-    """Q1(s, a, g), Q2(s, a, g) (clipped double Q, Fujimoto et al. 2018): two heads on one state
-    encoder, as in SAC-AE and DrQ (Yarats et al. 2021). The action joins the heads only, so the
-    encoding of a state can be computed once and reused for any action (see ``heads``)."""
+    """Q1(s, a, g), Q2(s, a, g) (twin critics, Fujimoto et al. 2018; ``sac.twin_mean`` combines
+    them): two heads on one state encoder, as in SAC-AE and DrQ (Yarats et al. 2021). The action
+    joins the heads only, so the encoding of a state can be computed once and reused for any action
+    (see ``heads``)."""
 
     def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
         super().__init__()

@@ -1,10 +1,11 @@
 """Goal-conditioned Soft Actor-Critic (Haarnoja et al. 2018), the RL algorithm under COIL (AAAI-24,
 "Implementation Details": "for RL algorithm, we use SAC").
 
-Twin critics with Polyak-averaged targets, automatic entropy tuning (target entropy -|A|). The
-critics' set-attention encoder is shared with the actor, which reads its output detached, as in
-SAC-AE and DrQ (Yarats et al. 2021): the encoder learns from the critic loss only, and each update
-encodes a state once instead of once per network. The reward it optimises is not SAC's business:
+Twin critics with Polyak-averaged targets, combined by their mean rather than their minimum
+(``twin_mean`` says why), automatic entropy tuning (target entropy -|A|). The critics'
+set-attention encoder is shared with the actor, which reads its output detached, as in SAC-AE and
+DrQ (Yarats et al. 2021): the encoder learns from the critic loss only, and each update encodes a
+state once instead of once per network. The reward it optimises is not SAC's business:
 ``update`` takes a function of the sampled batch (the env's reward, or an intrinsic reward
 computed at update time).
 """
@@ -36,22 +37,28 @@ def observation_dims(observation_space) -> tuple[str, tuple[int, int, int]]:
     raise ValueError(f"coil's SAC takes coil Dict observations or a Box, got {observation_space}")
 
 
-def twin_min(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
+def twin_mean(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """How the twin critics' estimates combine, in the critics' target and in the actor's loss:
-    the smaller one (clipped double Q, Fujimoto et al. 2018), against overestimation."""
-    return torch.min(q1, q2)
+    their mean. Clipped double Q (Fujimoto et al. 2018; the SAC of Haarnoja et al.) takes the
+    smaller one, against overestimation; it sits below the mean by half the heads' disagreement
+    (in the terms of Moskovitz et al. 2021, "Tactical Optimism and Pessimism", the mean is their
+    beta = 0, the minimum beta = -1). On Stacking Box the heads disagree most at the edge of A's
+    reach, where "step in and grab" must win over "keep off", and the minimum's pessimism cost
+    the grab: the mean lifted the simulator oracle and COIL-Forward on the full task
+    (docs/results.md, "Why the mean")."""
+    return 0.5 * (q1 + q2)
 
 
 def compute_loss_q(ac: "SAC", batch: Batch, reward: torch.Tensor):
-    """Soft Bellman error of both critics against the clipped double-Q target (Haarnoja et al.
-    2018, eq. 5 with twin critics): r + gamma (1 - d) (min Q_targ(s', a') - alpha log pi(a'|s')),
+    """Soft Bellman error of both critics against the soft target (Haarnoja et al. 2018, eq. 5,
+    with twin critics): r + gamma (1 - d) (mean Q_targ(s', a') - alpha log pi(a'|s')),
     a' ~ pi(. | s'). Returns the loss, the (detached) state features the critic computed, and
     diagnostics."""
     alpha, gamma = ac.alpha, ac.config.gamma
     with torch.no_grad():
         a_next, logp_next = ac.actor(ac.critic.encoder(batch.next_obs), generator=ac.generator)  # (B, A), (B,)
         q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)  # (B,) each
-        target = reward + gamma * (1.0 - batch.done) * (twin_min(q1_t, q2_t) - alpha * logp_next)  # (B,)
+        target = reward + gamma * (1.0 - batch.done) * (twin_mean(q1_t, q2_t) - alpha * logp_next)  # (B,)
     features = ac.critic.encoder(batch.obs)  # (B, F)
     q1, q2 = ac.critic.heads(features, batch.action)
     loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
@@ -59,11 +66,11 @@ def compute_loss_q(ac: "SAC", batch: Batch, reward: torch.Tensor):
 
 
 def compute_loss_pi(ac: "SAC", features: torch.Tensor):
-    """E[alpha log pi(a|s) - min Q(s, a)], a ~ pi (reparameterised; eq. 7), on the critics'
+    """E[alpha log pi(a|s) - mean Q(s, a)], a ~ pi (reparameterised; eq. 7), on the critics'
     detached state features. Returns the loss and log pi of the sampled actions."""
     action, logp = ac.actor(features, generator=ac.generator)
     q1, q2 = ac.critic.heads(features, action)
-    return (ac.alpha * logp - twin_min(q1, q2)).mean(), logp.detach()
+    return (ac.alpha * logp - twin_mean(q1, q2)).mean(), logp.detach()
 
 
 def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entropy: float) -> torch.Tensor:
