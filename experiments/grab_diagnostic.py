@@ -43,6 +43,7 @@ from gymnasium.envs.registration import register
 
 from coil.config import RunConfig, TrainConfig
 from coil.envs import stacking_box as sb
+from coil.sac import twin_mean
 from coil.trainer import CHECKPOINT, evaluate, eval_envs, load_agent, make_env, train
 
 OUT = Path(__file__).resolve().parent / "results" / "grab_diagnostic"
@@ -155,7 +156,7 @@ def critic_aim(agent, env, rng: np.random.Generator) -> dict:
             tensors = agent.obs_to_tensors([obs] * len(directions))
             candidates = torch.as_tensor(np.column_stack([directions, np.full(len(directions), action[2])]), dtype=torch.float32, device=agent.device)
             q1, q2 = agent.critic(tensors, agent.to_unit_action(candidates))
-            best = directions[int(torch.minimum(q1, q2).argmax())]
+            best = directions[int(twin_mean(q1, q2).argmax())]
             errors[band][0].append(angle(action[:2], to_a))
             errors[band][1].append(angle(best, to_a))
             errors[band][2].append(angle(directions[int(q1.argmax())], directions[int(q2.argmax())]))

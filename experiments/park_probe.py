@@ -1,0 +1,135 @@
+"""Diagnostic (issue 30): where a Stacking Box policy parks beside A, is it the critic or the actor
+that keeps the cursor out of reach?
+
+Most failed episodes of a trained policy never pick A up: the deterministic policy parks, stuck or
+dithering, 0.45-0.9 from A's centre (0.45 is the reach of the cursor's disc). This plays the
+run's deterministic policy on the campaign report's fresh episodes (``coil.sweep.FRESH_SEED`` on,
+as ``failures.py --fresh``) and, in each episode that ends so (A never picked up, the cursor
+holding nothing), probes its last state s, the park point:
+
+- **the simulator**, from a snapshot of s: *step in* (full speed straight at A's centre, grab on,
+  until A is held, at most ``STEP_IN`` steps) and then the deterministic policy, against the
+  policy alone and the sampled policy alone (the mean of ``SAMPLES`` tries) from s, each for
+  ``HORIZON`` steps: does A land on B?
+- **the critic** (its two heads combined as SAC combines them, ``coil.sac.twin_mean``): Q(s, a)
+  for the policy's own mean action and for the step-in action, and, at the state s_k where the
+  step-in first holds A (after k steps), gamma^k Q(s_k, pi(s_k)), the value of having stepped in
+  that a Bellman-consistent critic gives Q(s, step in) at least roughly (the exact reward pays
+  almost nothing for reaching A).
+
+If the simulator says stepping in works but the critic ranks it below parking, the critic is wrong
+at the reach's edge; if the critic ranks stepping in higher and the actor still parks, the actor
+does not follow its critic. Usage (records go to ``experiments/results/park_probe/``)::
+
+    python experiments/park_probe.py RUN_DIR [RUN_DIR ...] [--episodes 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from coil.sac import twin_mean
+from coil.sweep import FRESH_EPISODES, FRESH_SEED
+from coil.trainer import load_agent, make_env
+from failures import classify
+
+OUT = Path(__file__).resolve().parent / "results" / "park_probe"
+STEP_IN, HORIZON, SAMPLES = 25, 50, 4
+PARKED = "A never picked up, cursor ends holding nothing"
+
+
+def q_value(agent, obs: dict, action: np.ndarray) -> float:
+    """The critic's Q(s, a), a in env units."""
+    with torch.no_grad():
+        q1, q2 = agent.critic(agent.obs_to_tensors([obs]), agent.to_unit_action(torch.as_tensor(action[None], dtype=torch.float32, device=agent.device)))
+    return float(twin_mean(q1, q2)[0])
+
+
+def step_in_action(obs: dict, a: int) -> np.ndarray:
+    to_a = obs["objects"][a, :2] - obs["agent"][:2]
+    return np.array([*(to_a / max(np.linalg.norm(to_a), 1e-9)), 1.0], dtype=np.float32)
+
+
+def rollout(agent, env, state: dict, seed: int, plan: str) -> tuple[bool, dict | None]:
+    """From the snapshot ``state``: ``plan`` is "policy", "sampled" or "step in" (then the policy).
+    Returns whether A rested on B within ``HORIZON`` steps and, for "step in", the observation
+    and step at which A was first held (None if never)."""
+    env.reset(seed=seed)  # the episode's own goal and a fresh step count
+    env.unwrapped.set_state(state)
+    obs = env.unwrapped._observation()
+    a = int(obs["goal"][0])
+    grabbed = None
+    for t in range(HORIZON):
+        if plan == "step in" and grabbed is None and t < STEP_IN:
+            action = step_in_action(obs, a)
+        else:
+            action = agent.act(obs, deterministic=plan != "sampled")
+        obs, _, terminated, truncated, info = env.step(action)
+        if plan == "step in" and grabbed is None and info["held"] == a:
+            grabbed = {"obs": obs, "steps": t + 1}
+        if info["is_success"]:
+            return True, grabbed
+        if terminated or truncated:
+            break
+    return False, grabbed
+
+
+def probe(run_dir: Path, episodes: int) -> dict:
+    torch.set_num_threads(1)
+    agent, config, step = load_agent(run_dir)
+    env, play = make_env(config.train), make_env(config.train)
+    gamma, parks = agent.config.gamma, []
+    for k in range(episodes):
+        seed = FRESH_SEED + k
+        if classify(agent, play, seed)["kind"] != PARKED:
+            continue
+        state, obs = play.unwrapped.get_state(), play.unwrapped._observation()  # the park point
+        a = int(obs["goal"][0])
+        park = agent.act(obs, deterministic=True)
+        row = {"seed": seed, "to_a": float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())}
+        row["q_park"], row["q_in"] = q_value(agent, obs, park), q_value(agent, obs, step_in_action(obs, a))
+        row["policy"] = rollout(agent, env, state, seed, "policy")[0]
+        row["sampled"] = sum(rollout(agent, env, state, seed, "sampled")[0] for _ in range(SAMPLES)) / SAMPLES
+        row["step_in"], grabbed = rollout(agent, env, state, seed, "step in")
+        if grabbed is not None:
+            held = grabbed["obs"]
+            row["grab_steps"] = grabbed["steps"]
+            row["value_after_grab"] = gamma ** grabbed["steps"] * q_value(agent, held, agent.act(held, deterministic=True))
+        parks.append(row)
+    mean = lambda key: round(statistics.mean(r[key] for r in parks if key in r), 3) if any(key in r for r in parks) else None  # noqa: E731
+    grabbed = [r for r in parks if "value_after_grab" in r]
+    return {
+        "run": str(run_dir), "step": step, "episodes": episodes, "first_seed": FRESH_SEED, "parked": len(parks),
+        "simulator": {"policy": sum(r["policy"] for r in parks), "sampled": round(sum(r["sampled"] for r in parks), 2), "step_in": sum(r["step_in"] for r in parks),
+                      "step_in_holds_a": len(grabbed), "median_steps_to_hold": float(np.median([r["grab_steps"] for r in grabbed])) if grabbed else None},
+        "critic": {"q_park": mean("q_park"), "q_in": mean("q_in"), "in_above_park": sum(r["q_in"] > r["q_park"] for r in parks),
+                   "value_after_grab": mean("value_after_grab"), "in_below_value_after_grab": sum(r["q_in"] < r["value_after_grab"] for r in grabbed),
+                   "park_below_value_after_grab": sum(r["q_park"] < r["value_after_grab"] for r in grabbed)},
+        "parks": parks,
+    }  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", type=Path, nargs="+")
+    parser.add_argument("--episodes", type=int, default=FRESH_EPISODES)
+    args = parser.parse_args()
+    OUT.mkdir(parents=True, exist_ok=True)
+    print("| run | parked | simulator from the park: policy / sampled / step in, then policy | step in holds A (median steps) | critic: Q park / Q step in / gamma^k V after the grab | Q step in > Q park | Q step in < gamma^k V | Q park < gamma^k V |")
+    print("|---|---|---|---|---|---|---|---|")
+    for run in args.runs:
+        result = probe(run, args.episodes)
+        (OUT / f"{run.parent.name}-{run.name}.json").write_text(json.dumps(result, indent=1) + "\n")
+        s, c, n = result["simulator"], result["critic"], result["parked"]
+        print(f"| {run.name} | {n} of {args.episodes} | {s['policy']} / {s['sampled']} / {s['step_in']} | {s['step_in_holds_a']} ({s['median_steps_to_hold']}) | "
+              f"{c['q_park']} / {c['q_in']} / {c['value_after_grab']} | {c['in_above_park']} | {c['in_below_value_after_grab']} | {c['park_below_value_after_grab']} |", flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
