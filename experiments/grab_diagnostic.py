@@ -15,7 +15,8 @@ reports, from its final checkpoint:
   of all failures, those that moved B (grabbed it, or put it on A) and those that end at a wall;
 - the critic's aim: the cursor is put down, holding nothing, at 8 random offsets from A in each of
   40 fresh layouts (none within 0.1 of A's footprint, where grabbing, not the direction, matters); the angle between the direction to A and (a) the actor's mean velocity,
-  (b) the best of 16 full-speed directions by the critics' min Q (grab as the actor has it), per
+  (b) the best of 16 full-speed directions by the critics' Q (their mean, as SAC combines them;
+  the minimum before 2026-12-21; grab as the actor has it), per
   band of distance from A's centre. 0 degrees is a policy that heads straight for A. Also the
   angle between the best directions of the two critic heads alone: how much of the aim is noise,
   and how the actor's and the critic's directions lean toward B (``critic_aim``).
