@@ -68,8 +68,8 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # %% [markdown]
 # ## Train COIL-Forward
 #
-# Two objects (fewer is not easier here: the run stored below reached 0.50 at 40,000 steps, the
-# README's three-object main command 0.38 at 20,000). Learning takes tens of thousands of steps:
+# Two objects (fewer is not easier here: the run stored below reached 0.80 at 40,000 steps, the
+# README's three-object main command 0.44 at 20,000). Learning takes tens of thousands of steps:
 # every second step costs one gradient step of the forward model, the counterfactual reward on the
 # batch ($K = 4$ versions of B per transition) and one SAC step (half a gradient step per env step,
 # coil's default), about 15 ms per env step on one core, so the full budget of 40,000 steps per run
@@ -176,14 +176,13 @@ plt.show()
 
 # %% [markdown]
 # What the full budget gave in the run stored in this notebook (`python tutorials/execute.py`,
-# 2026-12-21, `coil/StackingBox-v1`, A's and B's own key and value maps in the set encoder, a 2-core
-# CPU shared with two other jobs, 19.6 and 8.0 minutes):
-# COIL-Forward reached 0.02, 0.10, 0.14, 0.26, 0.38, 0.28, 0.44 and 0.50 at 5,000 ... 40,000 steps,
-# holding A in 12-32% of the steps (docs/results.md sorts the failed episodes of such runs: most
-# never pick A up). Forward-Curiosity, same budget and seed: 0.12 at
-# its best (25,000 and 40,000 steps), 0-0.10 before; it grabs A (up to 56% of the steps) but
-# rarely puts it on B. One run of each method is an anecdote: evaluations swing by 0.1-0.2 between
-# checkpoints, and
+# 2026-12-21, `coil/StackingBox-v1`, SAC with the mean of its twin critics, a 2-core CPU shared
+# with four other jobs, 13.9 and 13.3 minutes):
+# COIL-Forward reached 0.02, 0.14, 0.18, 0.20, 0.46, 0.54, 0.66 and 0.80 at 5,000 ... 40,000 steps,
+# holding A in 14-31% of the steps (docs/results.md sorts the failed episodes of such runs: most
+# never pick A up). Forward-Curiosity, same budget and seed: 0.18 at its best (40,000 steps),
+# 0.02-0.16 before; it grabs A (up to 57% of the steps) but rarely puts it on B. One run of each
+# method is an anecdote: evaluations swing by 0.1-0.2 between checkpoints, and
 # seeds differ.
 # The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
 # objects with several seeds; its committed figure, if you have the repository:
