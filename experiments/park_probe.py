@@ -17,6 +17,10 @@ holding nothing), probes its last state s, the park point:
   that a Bellman-consistent critic gives Q(s, step in) at least roughly (the exact reward pays
   almost nothing for reaching A).
 
+As a control, the same critic's action gap, (Q(s, step in) - Q(s, stand still)) / |Q(s, policy)|,
+at the park points and at the approach states of the successful episodes (the first state in
+which the cursor, holding nothing, is outside A's reach but within ``BAND`` of A's centre).
+
 If the simulator says stepping in works but the critic ranks it below parking, the critic is wrong
 at the reach's edge; if the critic ranks stepping in higher and the actor still parks, the actor
 does not follow its critic. Usage (records go to ``experiments/results/park_probe/``)::
@@ -42,6 +46,27 @@ from failures import classify
 OUT = Path(__file__).resolve().parent / "results" / "park_probe"
 STEP_IN, HORIZON, SAMPLES = 25, 50, 4
 PARKED = "A never picked up, cursor ends holding nothing"
+BAND = 0.9  # approach states: the cursor, holding nothing, outside reach but within this of A's centre
+
+
+def approach_state(agent, env, seed: int) -> dict | None:
+    """The first state of the deterministic policy's episode ``seed`` in which the cursor, holding
+    nothing, is outside A's reach but within ``BAND`` of A's centre (Chebyshev), or None."""
+    obs, _ = env.reset(seed=seed)
+    a, reach = int(obs["goal"][0]), env.unwrapped.half + env.unwrapped.grab_radius
+    for _ in range(HORIZON):
+        to_a = float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())
+        if obs["agent"][2] < 0.5 and reach < to_a <= BAND:
+            return obs
+        obs, *_ = env.step(agent.act(obs, deterministic=True))
+    return None
+
+
+def action_gaps(agent, obs: dict) -> dict:
+    """Q(s, a) of the policy's mean action, of stepping in and of standing still (the policy's grab)."""
+    a, policy = int(obs["goal"][0]), agent.act(obs, deterministic=True)
+    stay = np.array([0.0, 0.0, policy[2]], dtype=np.float32)
+    return {"q_policy": q_value(agent, obs, policy), "q_in": q_value(agent, obs, step_in_action(obs, a)), "q_stay": q_value(agent, obs, stay)}
 
 
 def q_value(agent, obs: dict, action: np.ndarray) -> float:
@@ -84,16 +109,20 @@ def probe(run_dir: Path, episodes: int) -> dict:
     torch.set_num_threads(1)
     agent, config, step = load_agent(run_dir)
     env, play = make_env(config.train), make_env(config.train)
-    gamma, parks = agent.config.gamma, []
+    gamma, parks, approaches = agent.config.gamma, [], []
     for k in range(episodes):
         seed = FRESH_SEED + k
-        if classify(agent, play, seed)["kind"] != PARKED:
+        kind = classify(agent, play, seed)["kind"]
+        if kind == "success" and (obs := approach_state(agent, play, seed)) is not None:
+            approaches.append({"seed": seed, **action_gaps(agent, obs)})
+        if kind != PARKED:
             continue
         state, obs = play.unwrapped.get_state(), play.unwrapped._observation()  # the park point
         a = int(obs["goal"][0])
         park = agent.act(obs, deterministic=True)
         row = {"seed": seed, "to_a": float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())}
         row["q_park"], row["q_in"] = q_value(agent, obs, park), q_value(agent, obs, step_in_action(obs, a))
+        row["q_stay"] = action_gaps(agent, obs)["q_stay"]
         row["policy"] = rollout(agent, env, state, seed, "policy")[0]
         row["sampled"] = sum(rollout(agent, env, state, seed, "sampled")[0] for _ in range(SAMPLES)) / SAMPLES
         row["step_in"], grabbed = rollout(agent, env, state, seed, "step in")
@@ -111,8 +140,15 @@ def probe(run_dir: Path, episodes: int) -> dict:
         "critic": {"q_park": mean("q_park"), "q_in": mean("q_in"), "in_above_park": sum(r["q_in"] > r["q_park"] for r in parks),
                    "value_after_grab": mean("value_after_grab"), "in_below_value_after_grab": sum(r["q_in"] < r["value_after_grab"] for r in grabbed),
                    "park_below_value_after_grab": sum(r["q_park"] < r["value_after_grab"] for r in grabbed)},
+        "gap_in_minus_stay": {"parks": relative_gap(parks, "q_park"), "approaches": relative_gap(approaches, "q_policy"), "approach_states": len(approaches)},
         "parks": parks,
+        "approaches": approaches,
     }  # fmt: skip
+
+
+def relative_gap(rows: list[dict], reference: str) -> float | None:
+    """The median of (Q step in - Q stand still) / |Q of the policy's action|: the critic's action gap."""
+    return round(float(np.median([(r["q_in"] - r["q_stay"]) / max(abs(r[reference]), 1e-6) for r in rows])), 4) if rows else None
 
 
 def main() -> None:
@@ -121,14 +157,15 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=FRESH_EPISODES)
     args = parser.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
-    print("| run | parked | simulator from the park: policy / sampled / step in, then policy | step in holds A (median steps) | critic: Q park / Q step in / gamma^k V after the grab | Q step in > Q park | Q step in < gamma^k V | Q park < gamma^k V |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| run | parked | simulator from the park: policy / sampled / step in, then policy | step in holds A (median steps) | critic: Q park / Q step in / gamma^k V after the grab | Q step in > Q park | Q step in < gamma^k V | Q park < gamma^k V | (Q step in - Q stand still) / Q: parks, approaches of successes (states) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for run in args.runs:
         result = probe(run, args.episodes)
         (OUT / f"{run.parent.name}-{run.name}.json").write_text(json.dumps(result, indent=1) + "\n")
-        s, c, n = result["simulator"], result["critic"], result["parked"]
+        s, c, g, n = result["simulator"], result["critic"], result["gap_in_minus_stay"], result["parked"]
         print(f"| {run.name} | {n} of {args.episodes} | {s['policy']} / {s['sampled']} / {s['step_in']} | {s['step_in_holds_a']} ({s['median_steps_to_hold']}) | "
-              f"{c['q_park']} / {c['q_in']} / {c['value_after_grab']} | {c['in_above_park']} | {c['in_below_value_after_grab']} | {c['park_below_value_after_grab']} |", flush=True)  # fmt: skip
+              f"{c['q_park']} / {c['q_in']} / {c['value_after_grab']} | {c['in_above_park']} | {c['in_below_value_after_grab']} | {c['park_below_value_after_grab']} | "
+              f"{g['parks']}, {g['approaches']} ({g['approach_states']}) |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
