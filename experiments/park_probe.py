@@ -46,12 +46,14 @@ from failures import classify
 OUT = Path(__file__).resolve().parent / "results" / "park_probe"
 STEP_IN, HORIZON, SAMPLES = 25, 50, 4
 PARKED = "A never picked up, cursor ends holding nothing"
-BAND = 0.9  # approach states: the cursor, holding nothing, outside reach but within this of A's centre
+BAND = 0.9  # approach states: the cursor, holding nothing, beyond reach but within this of A's centre
 
 
 def approach_state(agent, env, seed: int) -> dict | None:
     """The first state of the deterministic policy's episode ``seed`` in which the cursor, holding
-    nothing, is outside A's reach but within ``BAND`` of A's centre (Chebyshev), or None."""
+    nothing, is farther from A's centre than its reach (half side plus grab radius) but within
+    ``BAND`` of it, both in Chebyshev distance (so out of reach, the env's rule being the Euclidean
+    gap to the footprint), or None."""
     obs, _ = env.reset(seed=seed)
     a, reach = int(obs["goal"][0]), env.unwrapped.half + env.unwrapped.grab_radius
     for _ in range(HORIZON):
@@ -112,17 +114,14 @@ def probe(run_dir: Path, episodes: int) -> dict:
     gamma, parks, approaches = agent.config.gamma, [], []
     for k in range(episodes):
         seed = FRESH_SEED + k
-        kind = classify(agent, play, seed)["kind"]
-        if kind == "success" and (obs := approach_state(agent, play, seed)) is not None:
+        episode = classify(agent, play, seed)
+        if episode["kind"] == "success" and (obs := approach_state(agent, play, seed)) is not None:
             approaches.append({"seed": seed, **action_gaps(agent, obs)})
-        if kind != PARKED:
+        if episode["kind"] != PARKED:
             continue
         state, obs = play.unwrapped.get_state(), play.unwrapped._observation()  # the park point
-        a = int(obs["goal"][0])
-        park = agent.act(obs, deterministic=True)
-        row = {"seed": seed, "to_a": float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())}
-        row["q_park"], row["q_in"] = q_value(agent, obs, park), q_value(agent, obs, step_in_action(obs, a))
-        row["q_stay"] = action_gaps(agent, obs)["q_stay"]
+        gaps = action_gaps(agent, obs)
+        row = {"seed": seed, "to_a": episode["to_a"], "q_park": gaps["q_policy"], "q_in": gaps["q_in"], "q_stay": gaps["q_stay"]}
         row["policy"] = rollout(agent, env, state, seed, "policy")[0]
         row["sampled"] = sum(rollout(agent, env, state, seed, "sampled")[0] for _ in range(SAMPLES)) / SAMPLES
         row["step_in"], grabbed = rollout(agent, env, state, seed, "step in")
