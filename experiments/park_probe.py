@@ -45,6 +45,7 @@ from failures import classify
 
 OUT = Path(__file__).resolve().parent / "results" / "park_probe"
 STEP_IN, HORIZON, SAMPLES = 25, 50, 4
+DEVIATION, DEVIATION_SAMPLES = (1, 2, 3), 8  # steps of a short step-in, tries of the sampled policy after it
 PARKED = "A never picked up, cursor ends holding nothing"
 BAND = 0.9  # approach states: the cursor, holding nothing, beyond reach but within this of A's centre
 
@@ -83,22 +84,23 @@ def step_in_action(obs: dict, a: int) -> np.ndarray:
     return np.array([*(to_a / max(np.linalg.norm(to_a), 1e-9)), 1.0], dtype=np.float32)
 
 
-def rollout(agent, env, state: dict, seed: int, plan: str) -> tuple[bool, dict | None]:
-    """From the snapshot ``state``: ``plan`` is "policy", "sampled" or "step in" (then the policy).
-    Returns whether A rested on B within ``HORIZON`` steps and, for "step in", the observation
-    and step at which A was first held (None if never)."""
+def rollout(agent, env, state: dict, seed: int, plan: str, step_in: int = STEP_IN) -> tuple[bool, dict | None]:
+    """From the snapshot ``state``: ``plan`` is "policy", "sampled", "step in" (then the policy) or
+    "step in, then sampled"; a step-in lasts until A is held, at most ``step_in`` steps. Returns
+    whether A rested on B within ``HORIZON`` steps and, for a step-in, the observation and step at
+    which A was first held (None if never)."""
     env.reset(seed=seed)  # the episode's own goal and a fresh step count
     env.unwrapped.set_state(state)
     obs = env.unwrapped._observation()
     a = int(obs["goal"][0])
     grabbed = None
     for t in range(HORIZON):
-        if plan == "step in" and grabbed is None and t < STEP_IN:
+        if plan.startswith("step in") and grabbed is None and t < step_in:
             action = step_in_action(obs, a)
         else:
-            action = agent.act(obs, deterministic=plan != "sampled")
+            action = agent.act(obs, deterministic=plan in ("policy", "step in"))
         obs, _, terminated, truncated, info = env.step(action)
-        if plan == "step in" and grabbed is None and info["held"] == a:
+        if plan.startswith("step in") and grabbed is None and info["held"] == a:
             grabbed = {"obs": obs, "steps": t + 1}
         if info["is_success"]:
             return True, grabbed
@@ -107,11 +109,22 @@ def rollout(agent, env, state: dict, seed: int, plan: str) -> tuple[bool, dict |
     return False, grabbed
 
 
+def deviations(agent, env, state: dict, seed: int) -> dict:
+    """Success from a park point after stepping in for only k steps (k in ``DEVIATION``), then the
+    deterministic policy, and then the sampled policy (the mean of ``DEVIATION_SAMPLES`` tries):
+    what a k-step deviation from the policy is worth in the simulator."""
+    row = {}
+    for k in DEVIATION:
+        row[f"in_{k}_policy"] = rollout(agent, env, state, seed, "step in", step_in=k)[0]
+        row[f"in_{k}_sampled"] = sum(rollout(agent, env, state, seed, "step in, then sampled", step_in=k)[0] for _ in range(DEVIATION_SAMPLES)) / DEVIATION_SAMPLES
+    return row
+
+
 def probe(run_dir: Path, episodes: int) -> dict:
     torch.set_num_threads(1)
     agent, config, step = load_agent(run_dir)
     env, play = make_env(config.train), make_env(config.train)
-    gamma, parks, approaches = agent.config.gamma, [], []
+    gamma, parks, approaches, states = agent.config.gamma, [], [], []
     for k in range(episodes):
         seed = FRESH_SEED + k
         episode = classify(agent, play, seed)
@@ -130,6 +143,9 @@ def probe(run_dir: Path, episodes: int) -> dict:
             row["grab_steps"] = grabbed["steps"]
             row["value_after_grab"] = gamma ** grabbed["steps"] * q_value(agent, held, agent.act(held, deterministic=True))
         parks.append(row)
+        states.append(state)
+    for row, state in zip(parks, states):  # after the others, so that their sampled tries draw as before
+        row.update(deviations(agent, env, state, row["seed"]))
     mean = lambda key: round(statistics.mean(r[key] for r in parks if key in r), 3) if any(key in r for r in parks) else None  # noqa: E731
     grabbed = [r for r in parks if "value_after_grab" in r]
     return {
@@ -139,6 +155,7 @@ def probe(run_dir: Path, episodes: int) -> dict:
         "critic": {"q_park": mean("q_park"), "q_in": mean("q_in"), "in_above_park": sum(r["q_in"] > r["q_park"] for r in parks),
                    "value_after_grab": mean("value_after_grab"), "in_below_value_after_grab": sum(r["q_in"] < r["value_after_grab"] for r in grabbed),
                    "park_below_value_after_grab": sum(r["q_park"] < r["value_after_grab"] for r in grabbed)},
+        "deviation": {f"step_in_{k}": {"policy": sum(r[f"in_{k}_policy"] for r in parks), "sampled": round(sum(r[f"in_{k}_sampled"] for r in parks), 2)} for k in DEVIATION},
         "gap_in_minus_stay": {"parks": relative_gap(parks, "q_park"), "approaches": relative_gap(approaches, "q_policy"), "approach_states": len(approaches)},
         "parks": parks,
         "approaches": approaches,
@@ -156,15 +173,16 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=FRESH_EPISODES)
     args = parser.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
-    print("| run | parked | simulator from the park: policy / sampled / step in, then policy | step in holds A (median steps) | critic: Q park / Q step in / gamma^k V after the grab | Q step in > Q park | Q step in < gamma^k V | Q park < gamma^k V | (Q step in - Q stand still) / Q: parks, approaches of successes (states) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| run | parked | simulator from the park: policy / sampled / step in, then policy | step in holds A (median steps) | critic: Q park / Q step in / gamma^k V after the grab | Q step in > Q park | Q step in < gamma^k V | Q park < gamma^k V | (Q step in - Q stand still) / Q: parks, approaches of successes (states) | step in for 1 / 2 / 3 steps, then policy; then sampled |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for run in args.runs:
         result = probe(run, args.episodes)
         (OUT / f"{run.parent.name}-{run.name}.json").write_text(json.dumps(result, indent=1) + "\n")
         s, c, g, n = result["simulator"], result["critic"], result["gap_in_minus_stay"], result["parked"]
         print(f"| {run.name} | {n} of {args.episodes} | {s['policy']} / {s['sampled']} / {s['step_in']} | {s['step_in_holds_a']} ({s['median_steps_to_hold']}) | "
               f"{c['q_park']} / {c['q_in']} / {c['value_after_grab']} | {c['in_above_park']} | {c['in_below_value_after_grab']} | {c['park_below_value_after_grab']} | "
-              f"{g['parks']}, {g['approaches']} ({g['approach_states']}) |", flush=True)  # fmt: skip
+              f"{g['parks']}, {g['approaches']} ({g['approach_states']}) | "
+              f"{' / '.join(str(d['policy']) for d in result['deviation'].values())}; {' / '.join(str(d['sampled']) for d in result['deviation'].values())} |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
