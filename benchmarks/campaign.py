@@ -53,13 +53,14 @@ class Campaign:
     def runs(self) -> Path:
         return RESULTS / f"{self.stem}_runs"
 
-    def plan(self, objects: list[int], coil_seeds: int, baseline_seeds: int) -> list[tuple[int, str, int]]:
-        """(objects, method, seed) in the order they should run: every method's first seed first."""
+    def plan(self, objects: list[int], coil_seeds: int, baseline_seeds: int, methods: list[str] | None = None) -> list[tuple[int, str, int]]:
+        """(objects, method, seed) in the order they should run: every method's first seed first
+        (only ``methods``' runs, if given)."""
         jobs = []
         for n in objects:
             for seed in range(max(coil_seeds, baseline_seeds)):
                 for method in self.coil_methods + self.baselines + self.upper_bounds:
-                    if seed < (coil_seeds if method in self.coil_methods else baseline_seeds):
+                    if seed < (coil_seeds if method in self.coil_methods else baseline_seeds) and (methods is None or method in methods):
                         jobs.append((n, method, seed))
         return jobs
 
@@ -82,6 +83,7 @@ def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -
     parser.add_argument("--eval-every", type=int, default=5_000)
     parser.add_argument("--coil-seeds", type=int, default=3)
     parser.add_argument("--baseline-seeds", type=int, default=2)
+    parser.add_argument("--methods", nargs="+", default=None, help="plan only these methods' runs (default: every method)")
     parser.add_argument("--jobs", type=int, default=None, help="runs at once on this machine (default: one per core)")
     parser.add_argument("--address", default=None, help="run on an existing Ray cluster (auto, or HOST:PORT), as coil sweep --address")
     parser.add_argument("--minutes", type=float, default=150.0, help="stop every run at its last checkpoint after this long")
@@ -92,8 +94,11 @@ def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -
     if args.env.rsplit("-v", 1)[0] != campaign.env_id.rsplit("-v", 1)[0]:
         parser.error(f"--env must be a version of {campaign.env_id.rsplit('-v', 1)[0]}, got {args.env!r}")
     campaign = dataclasses.replace(campaign, object_scale=args.object_scale, env_id=args.env, current_env=campaign.env_id)
+    known = campaign.coil_methods + campaign.baselines + campaign.upper_bounds
+    if args.methods is not None and not set(args.methods) <= set(known):
+        parser.error(f"--methods must be among {', '.join(known)}, got {' '.join(args.methods)}")
     if not args.report:
-        runs = grid(campaign.base(args.steps, args.eval_every), campaign.runs, campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds))
+        runs = grid(campaign.base(args.steps, args.eval_every), campaign.runs, campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds, args.methods))
         summary = run_sweep(runs, campaign.runs / "tune", address=args.address, cpus=args.jobs, time_budget_s=60 * args.minutes)
         print(json.dumps(summary, indent=2))
     print(campaign.report() or "no runs yet")

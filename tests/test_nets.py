@@ -33,14 +33,13 @@ def all_networks():
         return SetEncoder(D, DA, extra, CFG)
 
     action = torch.randn(5, ACT)
-    actor_encoder = enc()
-    actor = Actor(actor_encoder.out_dim, ACT, CFG)
-    critic = TwinCritic(enc(), ACT, CFG)
+    actor = Actor(enc(), ACT, CFG)
+    critic = TwinCritic(enc(ACT), ACT, CFG)
     forward = ForwardModel(enc(ACT), ACT, D, CFG)
     sf = SuccessorFeatures(enc(ACT), ACT, D, CFG)
     return {
-        "actor": lambda obs: actor(actor_encoder(obs), deterministic=True)[0],
-        "actor_std": lambda obs: actor.distribution(actor_encoder(obs))[1],
+        "actor": lambda obs: actor(obs, deterministic=True)[0],
+        "actor_std": lambda obs: actor.distribution(obs)[1],
         "critic": lambda obs: torch.stack(critic(obs, action[: obs.objects.shape[0]])),
         "forward": lambda obs: forward(obs, action[: obs.objects.shape[0]]),
         "sf": lambda obs: sf(obs, action[: obs.objects.shape[0]]),
@@ -144,11 +143,10 @@ def test_squashed_gaussian_log_prob_matches_torch_distributions():
 
 def test_actor_samples_lie_in_the_unit_box_and_are_reproducible():
     torch.manual_seed(0)
-    encoder = SetEncoder(D, DA, 0, CFG)
-    actor = Actor(encoder.out_dim, ACT, CFG)
-    features = encoder(random_obs(16, 4))
-    a1, logp1 = actor(features, generator=torch.Generator().manual_seed(3))
-    a2, logp2 = actor(features, generator=torch.Generator().manual_seed(3))
+    actor = Actor(SetEncoder(D, DA, 0, CFG), ACT, CFG)
+    obs = random_obs(16, 4)
+    a1, logp1 = actor(obs, generator=torch.Generator().manual_seed(3))
+    a2, logp2 = actor(obs, generator=torch.Generator().manual_seed(3))
     assert a1.shape == (16, ACT) and logp1.shape == (16,)
     assert a1.abs().max() <= 1.0
     torch.testing.assert_close(a1, a2)

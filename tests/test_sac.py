@@ -124,17 +124,29 @@ def test_state_dict_round_trip_continues_identically():
     np.testing.assert_array_equal(a.act(obs), b.act(obs))
 
 
-def test_the_policy_loss_trains_the_actor_only_and_the_critic_loss_the_shared_encoder():
+def test_the_policy_loss_trains_the_actor_only_and_the_critic_loss_the_critics_only():
     env, buf = collect("coil/StackingBox-v1", 300)
     agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=32), NetConfig(hidden=16, heads=2), seed=0)
     batch = buf.sample(32, np.random.default_rng(0))
-    loss_q, features, _ = compute_loss_q(agent, batch._replace(action=agent.to_unit_action(batch.action)), batch.reward)
-    loss_pi, _ = compute_loss_pi(agent, features)
+    loss_q, _ = compute_loss_q(agent, batch._replace(action=agent.to_unit_action(batch.action)), batch.reward)
+    loss_pi, _ = compute_loss_pi(agent, batch.obs)
     loss_pi.backward(inputs=agent.actor_params)
-    assert all(p.grad is not None for p in agent.actor_params)
-    assert all(p.grad is None for p in agent.critic_params)  # the actor reads the encoding detached
+    assert all(p.grad is not None for p in agent.actor.encoder.parameters())  # the actor's own encoder
+    assert all(p.grad is None for p in agent.critic_params)
     loss_q.backward()
     assert all(p.grad is not None for p in agent.critic.encoder.parameters())
+    assert not {id(p) for p in agent.actor_params} & {id(p) for p in agent.critic_params}  # no weight shared
+
+
+def test_the_critics_attention_reads_the_action():
+    """The action enters the critics' encoder (the agent's token), not only their heads: changing it
+    changes the encoding the heads read (``coil.nets.TwinCritic``)."""
+    env, buf = collect("coil/StackingBox-v1", 300)
+    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=8), NetConfig(hidden=16, heads=2), seed=0)
+    obs = buf.sample(8, np.random.default_rng(0)).obs
+    one, other = torch.zeros(8, 3), torch.ones(8, 3)
+    with torch.no_grad():
+        assert not torch.allclose(agent.critic.encoder(obs, one), agent.critic.encoder(obs, other))
 
 
 def test_the_twin_critics_combine_by_their_mean_in_the_target_and_the_actor_loss():
@@ -149,8 +161,8 @@ def test_the_twin_critics_combine_by_their_mean_in_the_target_and_the_actor_loss
 
     def losses():
         agent.generator.set_state(start)
-        _, features, info = compute_loss_q(agent, batch, batch.reward)
-        return info["q_target"].item(), compute_loss_pi(agent, features)[0].item()
+        _, info = compute_loss_q(agent, batch, batch.reward)
+        return info["q_target"].item(), compute_loss_pi(agent, batch.obs)[0].item()
 
     target, loss_pi = losses()
     with torch.no_grad():
@@ -217,9 +229,8 @@ def fitted_one_state_critic() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]
     obs = agent.obs_to_tensors([s])
     grid = torch.linspace(-1, 1, 41)
     with torch.no_grad():
-        features = agent.critic.encoder(obs)
-        mean = agent.actor(features, deterministic=True)[0][0, 0]
-        samples, logp = agent.actor(features.expand(100_000, -1), generator=torch.Generator().manual_seed(1))
+        mean = agent.actor(obs, deterministic=True)[0][0, 0]
+        samples, logp = agent.actor(type(obs)(*(t.expand(100_000, *t.shape[1:]) for t in obs)), generator=torch.Generator().manual_seed(1))
         q = twin_mean(*agent.critic(type(obs)(*(t.expand(41, *t.shape[1:]) for t in obs)), grid[:, None]))
     mean_policy = reward(grid) + gamma * reward(mean) / (1 - gamma)
     sampled_policy = reward(grid) + gamma * (reward(samples[:, 0]).mean() - alpha * logp.mean()) / (1 - gamma)

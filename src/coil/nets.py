@@ -162,20 +162,22 @@ def squashed_gaussian_log_prob(u: torch.Tensor, mu: torch.Tensor, log_std: torch
 
 
 class Actor(nn.Module):
-    """The SAC policy pi(a | s, g): a tanh-squashed Gaussian over actions in [-1, 1], on top of a
-    state encoding (in coil's SAC, the critic's encoder's, detached: see ``coil.sac``)."""
+    """The SAC policy pi(a | s, g): a tanh-squashed Gaussian over actions in [-1, 1], on an encoder
+    of its own (the critics' encoding depends on the action: see ``TwinCritic``), trained by the
+    actor's loss."""
 
-    def __init__(self, in_dim: int, action_dim: int, config: NetConfig):
+    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
         super().__init__()
-        self.head = mlp(in_dim, config.hidden, 2 * action_dim, config.mlp_layers)
+        self.encoder = encoder
+        self.head = mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
 
-    def distribution(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mu, log_std = self.head(features).chunk(2, dim=-1)  # (B, A) each
+    def distribution(self, obs: Obs) -> tuple[torch.Tensor, torch.Tensor]:
+        mu, log_std = self.head(self.encoder(obs)).chunk(2, dim=-1)  # (B, A) each
         return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
-    def forward(self, features: torch.Tensor, deterministic: bool = False, generator: torch.Generator | None = None):
+    def forward(self, obs: Obs, deterministic: bool = False, generator: torch.Generator | None = None):
         """An action in [-1, 1] and its log-probability (None when deterministic)."""
-        mu, log_std = self.distribution(features)
+        mu, log_std = self.distribution(obs)
         if deterministic:
             return torch.tanh(mu), None
         eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)  # (B, A)
@@ -185,22 +187,22 @@ class Actor(nn.Module):
 
 class TwinCritic(nn.Module):
     """Q1(s, a, g), Q2(s, a, g) (twin critics, Fujimoto et al. 2018; ``sac.twin_mean`` combines
-    them): two heads on one state encoder, as in SAC-AE and DrQ (Yarats et al. 2021). The action
-    joins the heads only, so the encoding of a state can be computed once and reused for any action
-    (see ``heads``)."""
+    them): two heads on one encoder whose agent token holds the action (``SetEncoder``'s
+    ``extra_dim``), and that read the action again beside its output. Whether an action steps into
+    a box's reach is a relation between the action and the box's offset from the cursor, which the
+    attention can compute; with the action in the heads only, as coil had it from 2026-12-13 to
+    2026-12-22, the critics' Q barely depended on the action where the policy parked beside A, and
+    the simulator oracle grabbed less (docs/results.md, "The action in the critics' attention")."""
 
     def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
         super().__init__()
-        self.encoder = encoder
+        self.encoder = encoder  # built with extra_dim = action_dim
         self.q1 = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
         self.q2 = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
 
-    def heads(self, features: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = torch.cat([features, action], dim=-1)  # (B, F + A)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)  # (B,) each
-
     def forward(self, obs: Obs, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.heads(self.encoder(obs), action)
+        x = torch.cat([self.encoder(obs, action), action], dim=-1)  # (B, F + A)
+        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)  # (B,) each
 
 
 class ForwardModel(nn.Module):

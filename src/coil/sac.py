@@ -2,10 +2,9 @@
 "Implementation Details": "for RL algorithm, we use SAC").
 
 Twin critics with Polyak-averaged targets, combined by their mean rather than their minimum
-(``twin_mean`` says why), automatic entropy tuning (target entropy -|A|). The critics'
-set-attention encoder is shared with the actor, which reads its output detached, as in SAC-AE and
-DrQ (Yarats et al. 2021): the encoder learns from the critic loss only, and each update encodes a
-state once instead of once per network. The reward it optimises is not SAC's business:
+(``twin_mean`` says why), automatic entropy tuning (target entropy -|A|). The twin critics share
+one set-attention encoder that reads the action in the agent's token (``coil.nets.TwinCritic``
+says why); the actor has an encoder of its own. The reward it optimises is not SAC's business:
 ``update`` takes a function of the sampled batch (the env's reward, or an intrinsic reward
 computed at update time).
 """
@@ -52,24 +51,22 @@ def twin_mean(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
 def compute_loss_q(ac: "SAC", batch: Batch, reward: torch.Tensor):
     """Soft Bellman error of both critics against the soft target (Haarnoja et al. 2018, eq. 5,
     with twin critics): r + gamma (1 - d) (mean Q_targ(s', a') - alpha log pi(a'|s')),
-    a' ~ pi(. | s'). Returns the loss, the (detached) state features the critic computed, and
-    diagnostics."""
+    a' ~ pi(. | s'). Returns the loss and diagnostics."""
     alpha, gamma = ac.alpha, ac.config.gamma
     with torch.no_grad():
-        a_next, logp_next = ac.actor(ac.critic.encoder(batch.next_obs), generator=ac.generator)  # (B, A), (B,)
+        a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
         q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)  # (B,) each
         target = reward + gamma * (1.0 - batch.done) * (twin_mean(q1_t, q2_t) - alpha * logp_next)  # (B,)
-    features = ac.critic.encoder(batch.obs)  # (B, F)
-    q1, q2 = ac.critic.heads(features, batch.action)
+    q1, q2 = ac.critic(batch.obs, batch.action)
     loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
-    return loss, features.detach(), {"q1": q1.detach().mean(), "q_target": target.mean()}
+    return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
 
 
-def compute_loss_pi(ac: "SAC", features: torch.Tensor):
-    """E[alpha log pi(a|s) - mean Q(s, a)], a ~ pi (reparameterised; eq. 7), on the critics'
-    detached state features. Returns the loss and log pi of the sampled actions."""
-    action, logp = ac.actor(features, generator=ac.generator)
-    q1, q2 = ac.critic.heads(features, action)
+def compute_loss_pi(ac: "SAC", obs: Obs):
+    """E[alpha log pi(a|s) - mean Q(s, a)], a ~ pi (reparameterised; eq. 7). Returns the loss and
+    log pi of the sampled actions."""
+    action, logp = ac.actor(obs, generator=ac.generator)
+    q1, q2 = ac.critic(obs, action)
     return (ac.alpha * logp - twin_mean(q1, q2)).mean(), logp.detach()
 
 
@@ -97,8 +94,8 @@ class SAC:
         self.action_scale = torch.as_tensor((high - low) / 2, device=self.device)
         self.action_bias = torch.as_tensor((high + low) / 2, device=self.device)
 
-        self.critic = TwinCritic(make_encoder(self.kind, self.dims, 0, net), a, net).to(self.device)
-        self.actor = Actor(self.critic.encoder.out_dim, a, net).to(self.device)  # reads the critic's encoder
+        self.critic = TwinCritic(make_encoder(self.kind, self.dims, a, net), a, net).to(self.device)  # the action in its attention
+        self.actor = Actor(make_encoder(self.kind, self.dims, 0, net), a, net).to(self.device)  # an encoder of its own
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -float(a) if config.target_entropy is None else float(config.target_entropy)
@@ -136,7 +133,7 @@ class SAC:
     def policy(self, obs: Obs, deterministic: bool = False) -> torch.Tensor:
         """Actions a ~ pi(. | s, g) (with ``deterministic``, the mean action) for a batch of
         observations, in env units: what the env is given, and the successor features' TD targets."""
-        action, _ = self.actor(self.critic.encoder(obs), deterministic=deterministic, generator=self.generator)
+        action, _ = self.actor(obs, deterministic=deterministic, generator=self.generator)
         return action * self.action_scale + self.action_bias
 
     def to_unit_action(self, env_action: torch.Tensor) -> torch.Tensor:
@@ -153,12 +150,12 @@ class SAC:
         batch = batch._replace(action=self.to_unit_action(batch.action))
         alpha = self.alpha
 
-        loss_q, features, info = compute_loss_q(self, batch, reward)
+        loss_q, info = compute_loss_q(self, batch, reward)
         self.critic_opt.zero_grad(set_to_none=True)
         loss_q.backward()
         self.critic_opt.step()
 
-        loss_pi, logp = compute_loss_pi(self, features)
+        loss_pi, logp = compute_loss_pi(self, batch.obs)
         self.actor_opt.zero_grad(set_to_none=True)
         loss_pi.backward(inputs=self.actor_params)  # no gradients for the critics' weights
         self.actor_opt.step()
