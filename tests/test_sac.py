@@ -131,7 +131,8 @@ def test_the_policy_loss_trains_the_actor_only_and_the_critic_loss_the_critics_o
     loss_q, _ = compute_loss_q(agent, batch._replace(action=agent.to_unit_action(batch.action)), batch.reward)
     loss_pi, _ = compute_loss_pi(agent, batch.obs)
     loss_pi.backward(inputs=agent.actor_params)
-    assert all(p.grad is not None for p in agent.actor.encoder.parameters())  # the actor's own encoder
+    assert all(p.grad is not None for p in agent.actor_params)  # its head and its own encoder
+    assert {id(p) for p in agent.actor.encoder.parameters()} <= {id(p) for p in agent.actor_params}
     assert all(p.grad is None for p in agent.critic_params)
     loss_q.backward()
     assert all(p.grad is not None for p in agent.critic.encoder.parameters())
