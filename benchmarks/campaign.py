@@ -50,6 +50,11 @@ class Campaign:
         return self.name + version + ("" if self.object_scale == 1.0 else f"_x{self.object_scale:g}")
 
     @property
+    def methods(self) -> tuple[str, ...]:
+        """Every method of the campaign, in the order of its plan and of its figure's colours."""
+        return self.coil_methods + self.baselines + self.upper_bounds
+
+    @property
     def runs(self) -> Path:
         return RESULTS / f"{self.stem}_runs"
 
@@ -59,7 +64,7 @@ class Campaign:
         jobs = []
         for n in objects:
             for seed in range(max(coil_seeds, baseline_seeds)):
-                for method in self.coil_methods + self.baselines + self.upper_bounds:
+                for method in self.methods:
                     if seed < (coil_seeds if method in self.coil_methods else baseline_seeds) and (methods is None or method in methods):
                         jobs.append((n, method, seed))
         return jobs
@@ -72,8 +77,7 @@ class Campaign:
     def report(self) -> str | None:
         scale = "" if self.object_scale == 1.0 else f" --object-scale {self.object_scale:g}"
         scale += f" --env {self.env_id}" if self.older_version else ""
-        methods = self.coil_methods + self.baselines + self.upper_bounds  # their colours in the figure
-        return write_report(self.runs, RESULTS / self.stem, self.title, f"python benchmarks/{self.name}.py{scale}", methods, fresh=True)
+        return write_report(self.runs, RESULTS / self.stem, self.title, f"python benchmarks/{self.name}.py{scale}", self.methods, fresh=True)
 
 
 def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -> None:
@@ -94,9 +98,8 @@ def main(campaign: Campaign, description: str, steps: int, objects: list[int]) -
     if args.env.rsplit("-v", 1)[0] != campaign.env_id.rsplit("-v", 1)[0]:
         parser.error(f"--env must be a version of {campaign.env_id.rsplit('-v', 1)[0]}, got {args.env!r}")
     campaign = dataclasses.replace(campaign, object_scale=args.object_scale, env_id=args.env, current_env=campaign.env_id)
-    known = campaign.coil_methods + campaign.baselines + campaign.upper_bounds
-    if args.methods is not None and not set(args.methods) <= set(known):
-        parser.error(f"--methods must be among {', '.join(known)}, got {' '.join(args.methods)}")
+    if args.methods is not None and not set(args.methods) <= set(campaign.methods):
+        parser.error(f"--methods must be among {', '.join(campaign.methods)}, got {' '.join(args.methods)}")
     if not args.report:
         runs = grid(campaign.base(args.steps, args.eval_every), campaign.runs, campaign.plan(args.objects, args.coil_seeds, args.baseline_seeds, args.methods))
         summary = run_sweep(runs, campaign.runs / "tune", address=args.address, cpus=args.jobs, time_budget_s=60 * args.minutes)

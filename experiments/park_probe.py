@@ -109,6 +109,11 @@ def rollout(agent, env, state: dict, seed: int, plan: str, step_in: int = STEP_I
     return False, grabbed
 
 
+def success_rate(agent, env, state: dict, seed: int, plan: str, tries: int, step_in: int = STEP_IN) -> float:
+    """The mean success of ``tries`` rollouts of ``plan`` from the snapshot (for the sampled policy)."""
+    return sum(rollout(agent, env, state, seed, plan, step_in)[0] for _ in range(tries)) / tries
+
+
 def deviations(agent, env, state: dict, seed: int) -> dict:
     """Success from a park point after stepping in for only k steps (k in ``DEVIATION``), then the
     deterministic policy, and then the sampled policy (the mean of ``DEVIATION_SAMPLES`` tries):
@@ -116,7 +121,7 @@ def deviations(agent, env, state: dict, seed: int) -> dict:
     row = {}
     for k in DEVIATION:
         row[f"in_{k}_policy"] = rollout(agent, env, state, seed, "step in", step_in=k)[0]
-        row[f"in_{k}_sampled"] = sum(rollout(agent, env, state, seed, "step in, then sampled", step_in=k)[0] for _ in range(DEVIATION_SAMPLES)) / DEVIATION_SAMPLES
+        row[f"in_{k}_sampled"] = success_rate(agent, env, state, seed, "step in, then sampled", DEVIATION_SAMPLES, step_in=k)
     return row
 
 
@@ -136,7 +141,7 @@ def probe(run_dir: Path, episodes: int) -> dict:
         gaps = action_gaps(agent, obs)
         row = {"seed": seed, "to_a": episode["to_a"], "q_park": gaps["q_policy"], "q_in": gaps["q_in"], "q_stay": gaps["q_stay"]}
         row["policy"] = rollout(agent, env, state, seed, "policy")[0]
-        row["sampled"] = sum(rollout(agent, env, state, seed, "sampled")[0] for _ in range(SAMPLES)) / SAMPLES
+        row["sampled"] = success_rate(agent, env, state, seed, "sampled", SAMPLES)
         row["step_in"], grabbed = rollout(agent, env, state, seed, "step in")
         if grabbed is not None:
             held = grabbed["obs"]
