@@ -24,7 +24,7 @@ from pathlib import Path
 import torch
 
 from coil.sweep import FRESH_EPISODES, FRESH_SEED
-from coil.trainer import BUFFER, _load_buffer, eval_envs, evaluate, load_run
+from coil.trainer import eval_envs, evaluate, load_run
 
 OUT = Path(__file__).resolve().parent / "results" / "more_updates_probe"
 
@@ -37,10 +37,8 @@ def fresh(run, envs) -> dict:
 def probe(run_dir: Path, updates: int, every: int) -> dict:
     run = load_run(run_dir)
     torch.set_num_threads(1)
-    saved = _load_buffer(run_dir / BUFFER)
-    if saved is None or int(saved["step"]) != run.step:
+    if not run.restore_buffer():
         raise SystemExit(f"{run_dir} has no replay buffer of its checkpoint's step {run.step}")
-    run.load_buffer_state(saved)
     envs = eval_envs(run.config.train, FRESH_EPISODES)
     rows = [{"updates": 0, **fresh(run, envs)}]
     print(f"{run_dir.name}: {rows[-1]}", flush=True)

@@ -14,7 +14,7 @@ import coil
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
 from coil.sac import SAC
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_checkpoint, make_env, read_config, train
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_checkpoint, load_run, make_env, read_config, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -168,6 +168,18 @@ def test_a_moved_run_directory_resumes_where_it_now_is(tmp_path):
     assert train(extended(tmp_path / "new", 240), resume=True)["out"] == str(tmp_path / "new")
     assert [int(r["step"]) for r in metrics(tmp_path / "new")] == [120, 240]
     assert not (tmp_path / "old").exists()
+
+
+def test_a_moved_run_loads_for_analysis_with_its_buffer_of_the_checkpoints_step(tmp_path):
+    train(tiny(tmp_path / "old", steps=120, save_buffer=True))
+    (tmp_path / "old").rename(tmp_path / "new")
+    run = load_run(tmp_path / "new")
+    assert run.out == tmp_path / "new" and len(run.buffer) == 0  # the buffer waits to be asked for
+    assert run.restore_buffer() and len(run.buffer) == 120
+    saved = torch.load(tmp_path / "new" / BUFFER, weights_only=True)
+    np.testing.assert_array_equal(run.buffer.action[:120], saved["arrays"]["action"].numpy())
+    run.step += 5  # a buffer of another step than the checkpoint's is not this run's
+    assert not run.restore_buffer()
 
 
 def test_a_truncated_or_foreign_checkpoint_is_a_clear_error(tmp_path):

@@ -217,10 +217,7 @@ class Run:
         rows = read_metrics_rows(self.out)  # before anything is loaded or written
         self.load_state_dict(load_checkpoint(self.out / CHECKPOINT), self.out / CHECKPOINT)
         log.info("resumed %s at step %d", self.out, self.step)
-        saved = _load_buffer(self.out / BUFFER) if self.config.train.save_buffer else None
-        if saved is not None and int(saved["step"]) == self.step:
-            self.load_buffer_state(saved)
-        elif self.config.train.save_buffer:
+        if self.config.train.save_buffer and not self.restore_buffer():
             log.warning("%s has no replay buffer of step %d: it refills from the current policy", self.out, self.step)
         self._write_records([row for row in rows if float(row["step"]) <= self.step])
         self.started, self.start_step = time.perf_counter(), self.step
@@ -259,6 +256,14 @@ class Run:
         arrays = {name: torch.from_numpy(getattr(b, name)[:n].copy()) for name in ReplayBuffer.ARRAYS}
         extras = {name: torch.from_numpy(v[:n].copy()) for name, v in b.extras.items()}
         return {"format": "coil-buffer-1", "step": self.step, "pos": b.pos, "size": n, "arrays": arrays, "extras": extras}
+
+    def restore_buffer(self) -> bool:
+        """Load ``DIR/buffer.pt`` if it holds the buffer of the checkpoint's step; whether it did."""
+        saved = _load_buffer(self.out / BUFFER)
+        if saved is None or int(saved["step"]) != self.step:
+            return False
+        self.load_buffer_state(saved)
+        return True
 
     def load_buffer_state(self, saved: dict) -> None:
         n, b = int(saved["size"]), self.buffer
@@ -370,9 +375,10 @@ def evaluate_run(
 
 def load_run(run_dir: Path) -> Run:
     """A run directory's whole run (networks, reward model, normaliser, step) at its checkpoint,
-    for analyses; its replay buffer is not loaded (see :meth:`Run.load_buffer_state`)."""
+    for analyses; its replay buffer is not loaded (see :meth:`Run.restore_buffer`)."""
     run_dir = Path(run_dir)
     run = Run(read_config(run_dir))
+    run.out = run_dir  # where it lies now, not where it was trained (config.train.out)
     run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT), run_dir / CHECKPOINT)
     return run
 
