@@ -68,12 +68,12 @@ for name, field in TrainConfig.__dataclass_fields__.items():
 # %% [markdown]
 # ## Train COIL-Forward
 #
-# Two objects (fewer is not easier here: the run stored below reached 0.80 at 40,000 steps, the
-# README's three-object main command 0.44 at 20,000). Learning takes tens of thousands of steps:
+# Two objects (fewer is not easier here: the run stored below reached 0.68 at 40,000 steps, the
+# README's three-object main command 0.34 at 20,000). Learning takes tens of thousands of steps:
 # every second step costs one gradient step of the forward model, the counterfactual reward on the
 # batch ($K = 4$ versions of B per transition) and one SAC step (half a gradient step per env step,
-# coil's default), about 15 ms per env step on one core, so the full budget of 40,000 steps per run
-# takes 6-10 minutes on a 2-core CPU. Every `eval_every`
+# coil's default), about 20 ms per env step on one core, so the full budget of 40,000 steps per run
+# takes 11-14 minutes on a 2-core CPU. Every `eval_every`
 # steps the deterministic policy plays `eval_episodes` episodes with random goals; an episode
 # succeeds if A ever rests on B. The results go to `OUT/coil-forward/metrics.csv`, next to the run's
 # `config.json` and checkpoint.
@@ -176,12 +176,12 @@ plt.show()
 
 # %% [markdown]
 # What the full budget gave in the run stored in this notebook (`python tutorials/execute.py`,
-# 2026-12-21, `coil/StackingBox-v1`, SAC with the mean of its twin critics, a 2-core CPU shared
-# with four other jobs, 13.9 and 13.3 minutes):
-# COIL-Forward reached 0.02, 0.14, 0.18, 0.20, 0.46, 0.54, 0.66 and 0.80 at 5,000 ... 40,000 steps,
-# holding A in 14-31% of the steps (docs/results.md sorts the failed episodes of such runs: most
-# never pick A up). Forward-Curiosity, same budget and seed: 0.18 at its best (40,000 steps),
-# 0.02-0.16 before; it grabs A (up to 57% of the steps) but rarely puts it on B. One run of each
+# 2026-12-22, `coil/StackingBox-v1`, SAC whose critics read the action in their attention, a 2-core
+# CPU shared with one other job, 13.7 and 11.1 minutes):
+# COIL-Forward reached 0.04, 0.12, 0.06, 0.20, 0.36, 0.62, 0.68 and 0.68 at 5,000 ... 40,000 steps,
+# holding A in 11-26% of the steps (docs/results.md sorts the failed episodes of such runs: most
+# never pick A up). Forward-Curiosity, same budget and seed: 0.22 at its best (35,000 steps),
+# 0.04-0.18 otherwise; it grabs A (up to 33% of the steps) but rarely puts it on B. One run of each
 # method is an anecdote: evaluations swing by 0.1-0.2 between checkpoints, and
 # seeds differ.
 # The repository's benchmark (`python benchmarks/stacking_box.py`) runs every method on three
