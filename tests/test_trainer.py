@@ -174,7 +174,8 @@ def test_a_moved_run_loads_for_analysis_with_its_buffer_of_the_checkpoints_step(
     train(tiny(tmp_path / "old", steps=120, save_buffer=True))
     (tmp_path / "old").rename(tmp_path / "new")
     run = load_run(tmp_path / "new")
-    assert run.out == tmp_path / "new" and len(run.buffer) == 0  # the buffer waits to be asked for
+    assert run.out == tmp_path / "new" and run.config.train.out == str(tmp_path / "new")
+    assert len(run.buffer) == 0  # the buffer waits to be asked for
     assert run.restore_buffer() and len(run.buffer) == 120
     saved = torch.load(tmp_path / "new" / BUFFER, weights_only=True)
     np.testing.assert_array_equal(run.buffer.action[:120], saved["arrays"]["action"].numpy())

@@ -377,8 +377,8 @@ def load_run(run_dir: Path) -> Run:
     """A run directory's whole run (networks, reward model, normaliser, step) at its checkpoint,
     for analyses; its replay buffer is not loaded (see :meth:`Run.restore_buffer`)."""
     run_dir = Path(run_dir)
-    run = Run(read_config(run_dir))
-    run.out = run_dir  # where it lies now, not where it was trained (config.train.out)
+    config = read_config(run_dir)  # its out is where it was trained; the run lies in run_dir now (as resuming has it)
+    run = Run(dataclasses.replace(config, train=dataclasses.replace(config.train, out=str(run_dir))))
     run.load_state_dict(load_checkpoint(run_dir / CHECKPOINT), run_dir / CHECKPOINT)
     return run
 
