@@ -50,7 +50,7 @@ def main() -> None:
     train, test = collect(args.train, args.seed, config.counterfactuals), collect(args.test, args.seed + 1, config.counterfactuals)
     env = gym.make("coil/StackingBox-v1", num_objects=3)
     agent = SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(), seed=args.seed)
-    held_out = test.sample(len(test), np.random.default_rng(0))
+    held_out = test.all_transitions()
     oracle, stacked = held_out.extras["oracle"].numpy(), held_out.extras["onset"].numpy()
     results = {}
     for method in LEARNED:

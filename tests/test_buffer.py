@@ -160,6 +160,32 @@ def test_next_held_is_the_next_object_held_in_the_same_episode(capacity):
         assert len(buf.hindsight()[:, 0]) == len(buf) and buf.hindsight()[:, 0][-1] == -1
 
 
+def test_all_transitions_holds_every_stored_row_once_with_its_own_goal():
+    buf, _, _ = held_buffer(300, seed=3, capacity=137)  # wrapped: 137 rows, the 163 oldest overwritten
+    batch = buf.all_transitions()
+    assert sorted(batch.reward.numpy().astype(int)) == list(range(163, 300))  # each row's reward is its step
+    assert (batch.goal.numpy() == buf.goal[: len(buf)]).all()
+
+
+def test_rows_the_ring_overwrites_after_a_cached_computation_are_not_described_by_it():
+    """Once the ring has wrapped, a row written after the cached hindsight goals and change pool
+    holds another transition than the one they describe: it reads -1 and leaves the pool, as a new
+    row does, until the next computation (1,000 rows later)."""
+    buf, rows, _ = held_buffer(300, seed=7, capacity=137)
+    before, pool_before = buf.hindsight().copy(), buf.change_pool().copy()
+    assert (before[:, 0] >= 0).any() and len(pool_before)
+    overwritten = np.array([(buf.pos + k) % buf.capacity for k in range(40)])
+    for obs, nxt, terminated, step in rows[:40]:
+        buf.add(obs, np.zeros(2, np.float32), float(step), nxt, terminated)
+    after = buf.hindsight()
+    kept = np.setdiff1d(np.arange(len(buf)), overwritten)
+    assert (after[overwritten] == -1).all() and (after[kept] == before[kept]).all()
+    assert (buf.hindsight(overwritten) == -1).all() and (buf.hindsight(kept) == before[kept]).all()
+    pool = buf.change_pool()
+    assert not np.isin(pool[:, 0], overwritten).any()
+    assert len(pool) == np.isin(pool_before[:, 0], kept).sum()
+
+
 @pytest.mark.parametrize("capacity", [500, 137])
 def test_hindsight_partner_is_nearest_to_a_where_it_is_next_let_go(capacity):
     buf, rows, episode = held_buffer(300, seed=capacity + 1, capacity=capacity)

@@ -120,7 +120,7 @@ def test_coil_forward_reward_is_highest_on_the_stacking_transitions(data):
         reward.update(buf.sample(256, rng))
     stacked = buf.extras["onset"][: len(buf)]
     assert stacked.sum() >= 10
-    batch = buf.sample(len(buf), np.random.default_rng(2))
+    batch = buf.all_transitions()
     r = reward(batch)
     on_b = batch.extras["onset"] | batch.extras["labels"][:, env.unwrapped.LABELS.index("Stack-AB")]
     assert r[on_b].mean() > 5 * r[~on_b].mean()

@@ -14,7 +14,8 @@ import coil
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, RewardConfig, RunConfig, SACConfig, TrainConfig
 from coil.sac import SAC
-from coil.trainer import BUFFER, CHECKPOINT, CONFIG, METRIC_COLUMNS, evaluate, load_checkpoint, load_run, make_env, read_config, train
+from coil.sweep import FRESH_EPISODES, FRESH_SEED
+from coil.trainer import BUFFER, CHECKPOINT, CONFIG, EVAL_SEED, METRIC_COLUMNS, evaluate, load_checkpoint, load_run, make_env, read_config, reset_seed, train
 
 
 def tiny(out, method="coil-forward", steps=240, **train_kwargs) -> RunConfig:
@@ -134,6 +135,16 @@ def test_resume_continues_where_the_run_stopped(tmp_path):
     saved = torch.load(run / BUFFER, weights_only=True)
     assert saved["size"] == 240 and saved["step"] == 240  # and so did the saved replay buffer
     assert read_config(run).train.steps == 240  # the new target is the run's own
+
+
+def test_a_resumed_run_never_resets_training_with_an_evaluation_seed():
+    """seed + step, the old rule, was evaluation episode 0 after a resume at step 10,000, and the
+    campaigns' first fresh episode after one at 50,000."""
+    evaluation = set(range(EVAL_SEED, EVAL_SEED + 1_000)) | set(range(FRESH_SEED, FRESH_SEED + FRESH_EPISODES))
+    assert [reset_seed(seed, 0) for seed in range(5)] == list(range(5))  # a new run: its own seed
+    resumed = [reset_seed(seed, step) for seed in range(5) for step in range(2_500, 1_000_001, 2_500)]
+    assert not evaluation & set(resumed)
+    assert reset_seed(3, 50_000) == reset_seed(3, 50_000)  # a resume repeats
 
 
 def test_on_evaluation_sees_each_row_of_metrics_csv_once_its_checkpoint_is_written(tmp_path):

@@ -161,7 +161,7 @@ def analyze_run(run_dir: Path, episodes: int = 20, seed: int = 20_000, oracle_sa
     )  # counterfactual states of B drawn as the run draws them
     if hasattr(run.reward, "buffer"):
         run.reward.buffer = data  # the run's replay buffer is not in its checkpoint
-    batch = data.sample(len(data), np.random.default_rng(seed))
+    batch = data.all_transitions()
     with torch.no_grad():
         rewards = run.reward.raw(batch).cpu().numpy()
     labels = batch.extras["labels"].numpy()

@@ -153,6 +153,7 @@ class ReplayBuffer:
         # the columns of an object's change score (all but velocities) and the cached largest changes
         self.change_columns = np.array([i for i in range(object_dim) if i >= len(self.object_columns) or self.object_columns[i] not in VELOCITY_COLUMNS])
         self._adds = 0  # transitions ever added, which dates the cached arrays below
+        self._written = np.zeros(c, dtype=np.int64)  # the value of _adds that wrote each row
         self._cache: dict[str, tuple] = {}  # name -> (adds when computed, array), see _cached
 
     def __len__(self) -> int:
@@ -181,10 +182,12 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         self._adds += 1
+        self._written[i] = self._adds
 
     def sample(self, batch_size: int, rng: np.random.Generator, relabel: float = 0.0, changes: float = 0.0) -> Batch:
         """A uniform batch of stored transitions (with replacement); a fraction ``relabel`` of its
-        rows gets a hindsight goal (see :meth:`hindsight` and :func:`relabel_goals`).
+        rows gets a new goal: its hindsight goal where it has one, else a random one (see
+        :meth:`hindsight` and :func:`relabel_goals`).
 
         With ``changes`` > 0, that fraction of the rows (the first ones) comes instead from the
         stored transitions with the largest changes of an object's state (:func:`largest_changes`,
@@ -207,18 +210,27 @@ class ReplayBuffer:
                 goal[:m] = np.stack([a, b], axis=1)
         return self._batch(idx, goal)
 
-    def _cached(self, name: str, compute) -> np.ndarray:
+    def all_transitions(self) -> Batch:
+        """Every stored transition once, with its own goal (for analyses; training samples)."""
+        idx = np.arange(self.size)
+        return self._batch(idx, self.goal[idx].astype(np.int64))
+
+    def _cached(self, name: str, compute) -> tuple[np.ndarray, np.ndarray]:
         """``compute()``, an array derived from the stored rows, kept until 1% of the buffer (at
-        least 1,000 transitions) was added since it was computed."""
+        least 1,000 transitions) was added since it was computed; and a function of row indices
+        that tells which rows it describes (not written since, nor overwritten once the ring wrapped)."""
         hit = self._cache.get(name)
         if hit is None or self._adds - hit[0] >= max(1000, self.size // 100):
             hit = self._cache[name] = (self._adds, compute())
-        return hit[1]
+        computed_at, array = hit
+        return array, lambda rows: self._written[rows] <= computed_at
 
     def change_pool(self) -> np.ndarray:
-        """The stored (row, object) pairs with the largest changes (:func:`largest_changes`), cached."""
+        """The stored (row, object) pairs with the largest changes (:func:`largest_changes`), cached;
+        rows overwritten since are left out."""
         n = self.size
-        return self._cached("change_pool", lambda: largest_changes(self.objects[:n], self.next_objects[:n], self.change_columns, CHANGE_QUANTILE))
+        pool, current = self._cached("change_pool", lambda: largest_changes(self.objects[:n], self.next_objects[:n], self.change_columns, CHANGE_QUANTILE))
+        return pool if self.size < self.capacity else pool[current(pool[:, 0])]
 
     def _follows(self, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
         """Whether row ``cur`` is the step after row ``prev`` in one episode: it was written, it is
@@ -231,18 +243,20 @@ class ReplayBuffer:
             & (self.next_agent[prev] == self.agent[cur]).all(axis=1)
         )
 
-    def hindsight(self) -> np.ndarray:
-        """(size, 2) int64, hindsight goals for the stored rows: column 0 is the object held in a
+    def hindsight(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(size, 2) int64, hindsight goals for the stored rows (or for ``rows``): column 0 is the object held in a
         row's state or, if none, the next one held (in its next state or later in the same
         episode); column 1 is the object nearest to it (x, y and the stack level z where there is
         one) in the next state of the step at which the cursor next lets it go (a stacking puts it
         on that object). -1 where the episode holds nothing later, lets nothing go, or is still
         running past the newest row. Needs a 'held' column (and 'x', 'y'
-        for column 1). Cached: rows added since the last computation read -1."""
+        for column 1). Cached: rows written since the last computation read -1."""
         if self.held_column is None:
             raise ValueError(f"hindsight goals need objects with a 'held' column, got {self.object_columns}")
-        goals = self._cached("hindsight", self._compute_hindsight)
-        return goals if len(goals) == self.size else np.concatenate([goals, np.full((self.size - len(goals), 2), -1)])
+        goals, current = self._cached("hindsight", self._compute_hindsight)
+        rows = np.arange(self.size) if rows is None else np.asarray(rows)
+        known = current(rows)  # False for the rows written since (new, or overwritten once the ring wrapped)
+        return np.where(known[:, None], goals[np.minimum(rows, len(goals) - 1)] if len(goals) else -1, -1)
 
     def _compute_hindsight(self) -> np.ndarray:
         n = self.size
@@ -292,7 +306,7 @@ class ReplayBuffer:
     def _goals(self, idx: np.ndarray, rng: np.random.Generator, relabel: float) -> np.ndarray:
         goal = self.goal[idx].astype(np.int64)
         if relabel > 0:
-            hindsight = self.hindsight()[idx] if self.held_column is not None else None  # (B, 2)
+            hindsight = self.hindsight(idx) if self.held_column is not None else None  # (B, 2)
             goal = relabel_goals(goal, relabel, self.objects.shape[1], rng, hindsight)
         return goal
 

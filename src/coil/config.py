@@ -92,7 +92,7 @@ class BufferConfig:
     noise_std: float = param(0.5, "standard deviation of the 'gaussian' intervention", 0.0, 100.0)
     move_held: bool = param(False, "also move a B the agent holds or grabs at this step (the paper's plain sampling)", choices=(True, False))
     settle: bool = param(True, "objects resting on a moved B drop with it gone, as in the simulator (envs with a 'z' column)", choices=(True, False))
-    relabel: float = param(0.5, "fraction of each batch given a hindsight goal: A the object held now or next, B where A is let go", 0.0, 1.0)
+    relabel: float = param(0.5, "fraction of each batch given a new goal: the hindsight one where the episode has it (A the object held now or next, B where A is let go), else a random one", 0.0, 1.0)
 
     def __post_init__(self):
         validate(self)

@@ -190,9 +190,9 @@ class TwinCritic(nn.Module):
     them): two heads on one encoder whose agent token holds the action (``SetEncoder``'s
     ``extra_dim``), and that read the action again beside its output. Whether an action steps into
     a box's reach is a relation between the action and the box's offset from the cursor, which the
-    attention can compute; with the action in the heads only, as coil had it from 2026-12-13 to
-    2026-12-22, the critics' Q barely depended on the action where the policy parked beside A, and
-    the simulator oracle grabbed less (docs/results.md, "The action in the critics' attention")."""
+    attention can compute; with the action in the heads only, the critics' Q barely depended on the
+    action where the policy parked beside A, and the simulator oracle grabbed less
+    (docs/results.md, "The action in the critics' attention")."""
 
     def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
         super().__init__()

@@ -94,7 +94,7 @@ def prediction_error(target: torch.Tensor, prediction: torch.Tensor) -> torch.Te
 
 
 def sf_td_target(phi: torch.Tensor, psi_next: torch.Tensor, done: torch.Tensor, gamma: float) -> torch.Tensor:
-    """Successor-feature TD target (eq. 4): phi(o_A) + gamma * Psi_target(s', a'). (B, d) -> (B, d)."""
+    """Successor-feature TD target (eq. 4): phi(o_A) + gamma (1 - done) Psi_target(s', a'). (B, d) -> (B, d)."""
     return phi + gamma * (1.0 - done).unsqueeze(-1) * psi_next
 
 

@@ -146,8 +146,8 @@ class SAC:
         ``reward_fn(batch)`` gives the (B,) reward to optimise; by default the env's ``batch.reward``.
         Batch actions are in env units; the networks see them rescaled to [-1, 1].
         """
-        reward = batch.reward if reward_fn is None else reward_fn(batch)  # (B,)
-        batch = batch._replace(action=self.to_unit_action(batch.action))
+        reward = batch.reward if reward_fn is None else reward_fn(batch)  # (B,): rewards read env units, as their models learn them
+        batch = batch._replace(action=self.to_unit_action(batch.action))  # from here on, the networks' units
         alpha = self.alpha
 
         loss_q, info = compute_loss_q(self, batch, reward)

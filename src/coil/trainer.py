@@ -40,6 +40,7 @@ METRICS = "metrics.csv"
 CONFIG = "config.json"
 EVAL_BATCH = 50  # evaluation episodes run side by side, the policy acting for all in one pass
 EVAL_SEED = 10_000  # evaluation episode k resets with seed EVAL_SEED + k: the same layouts and goals every time
+RESUME_SEEDS = 1_000_000  # a resumed run's training env resets with a seed in [1e6, 2e6): see reset_seed
 METRIC_COLUMNS = (
     "step", "success_rate", "interaction_fraction", "holding_a_fraction", "return",
     "reward", "alpha", "loss_q", "model_loss", "steps_per_second", "wall_s",
@@ -438,6 +439,16 @@ def open_run(config: RunConfig, resume: bool) -> Run:
     return run
 
 
+def reset_seed(seed: int, step: int) -> int:
+    """The seed of the training env's reset where a run starts (``step`` 0: the run's seed) or
+    resumes (one drawn from (seed, step), at or above ``RESUME_SEEDS``): seed + step would replay an
+    evaluation episode's layout and goal after a resume at step 10,000 (``EVAL_SEED``) or 50,000
+    (the campaigns' fresh episodes, ``coil.sweep.FRESH_SEED``)."""
+    if step == 0:
+        return seed
+    return RESUME_SEEDS + int(np.random.SeedSequence([seed, step]).generate_state(1)[0]) % RESUME_SEEDS
+
+
 def train(config: RunConfig, resume: bool = False, progress: bool = False, on_evaluation: Callable[[dict], None] | None = None) -> dict:
     """Train one run; returns its final evaluation and where everything was written.
 
@@ -447,8 +458,8 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False, on_ev
     run = open_run(config, resume)
     c, env, agent, reward = config, run.env, run.agent, run.reward
     bar = progress_bar(c.train.steps, run.step) if progress else None
-    obs, _ = env.reset(seed=c.train.seed + run.step)
-    env.action_space.seed(c.train.seed + run.step)
+    obs, _ = env.reset(seed=reset_seed(c.train.seed, run.step))
+    env.action_space.seed(reset_seed(c.train.seed, run.step))
     info, evaluation = {}, None
     while run.step < c.train.steps:
         # act, and store the transition
