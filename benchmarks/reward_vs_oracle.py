@@ -26,7 +26,8 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
 from coil.config import NetConfig, RewardConfig, SACConfig
-from coil.rewards import make_reward, pilot_play, spearman
+from coil.analysis import pilot_play, spearman
+from coil.rewards import make_reward
 from coil.sac import SAC
 
 RESULTS = Path(__file__).parent / "results"
