@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import csv
 import dataclasses
 import json
 from pathlib import Path
@@ -35,13 +34,14 @@ import numpy as np
 import torch
 
 from coil.config import RunConfig
-from coil.sweep import FRESH_EPISODES, FRESH_SEED
-from coil.trainer import CHECKPOINT, Run, eval_envs, evaluate, load_agent, make_env, train
+from coil.sweep import FRESH_EPISODES, FRESH_SEED, fresh_success
+from coil.trainer import CHECKPOINT, Run, load_agent, make_env, read_metrics_rows, train
 from failures import classify
 
 ROOT = Path(__file__).resolve().parent
 OUT = ROOT / "results" / "nstep_probe"
 CAMPAIGN = ROOT.parent / "benchmarks" / "results" / "stacking_box_runs"
+ONE_STEP_SAMPLE = Run.sample  # the trainer's own batches, which the patch keeps for the reward's model
 
 
 def nstep_batch(buffer, batch_size: int, rng: np.random.Generator, relabel: float, n: int, gamma: float):
@@ -73,19 +73,16 @@ def nstep_batch(buffer, batch_size: int, rng: np.random.Generator, relabel: floa
 
 
 def patch(n: int) -> None:
-    plain = Run.sample
-
     def sample(self, for_model: bool = False):
         if for_model:
-            return plain(self, for_model)
+            return ONE_STEP_SAMPLE(self, for_model)
         return nstep_batch(self.buffer, self.config.sac.batch_size, self.rng, self.relabel, n, self.config.sac.gamma)
 
     Run.sample = sample
 
 
 def curve(run_dir: Path) -> dict[int, float]:
-    with (run_dir / "metrics.csv").open() as f:
-        return {int(float(r["step"])): float(r["success_rate"]) for r in csv.DictReader(f)}
+    return {int(float(r["step"])): float(r["success_rate"]) for r in read_metrics_rows(run_dir)}
 
 
 def probe(seed: int, n: int, steps: int) -> dict:
@@ -95,10 +92,9 @@ def probe(seed: int, n: int, steps: int) -> dict:
     config = dataclasses.replace(config, train=dataclasses.replace(config.train, steps=steps, out=str(out)))
     patch(n)
     train(config, resume=(out / CHECKPOINT).exists())
-    agent, _, _ = load_agent(out)
     torch.set_num_threads(1)
-    envs = eval_envs(config.train, 10)
-    fresh = {p: evaluate(agent, envs, FRESH_EPISODES, seed=FRESH_SEED, deterministic=p == "deterministic")["success_rate"] for p in ("deterministic", "sampled")}
+    fresh = dict(zip(("deterministic", "sampled"), fresh_success(out)))  # as the campaign report's, cached in eval_fresh.json
+    agent, _, _ = load_agent(out)
     env = make_env(config.train)
     kinds = collections.Counter(classify(agent, env, FRESH_SEED + e)["kind"] for e in range(FRESH_EPISODES))
     result = {"run": source.name, "n": n, "step": steps, "episodes": FRESH_EPISODES, "first_seed": FRESH_SEED, **fresh,

@@ -13,6 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = sorted((ROOT / "benchmarks").glob("*.py")) + sorted((ROOT / "experiments").glob("*.py"))
+NAMES = {p.stem for p in SCRIPTS}  # as modules: a script's siblings import one another by these names
 
 
 def test_there_are_scripts():
@@ -23,7 +24,7 @@ def test_there_are_scripts():
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_script_loads(path, monkeypatch):
     monkeypatch.syspath_prepend(str(path.parent))  # as `python path` would: its siblings import
-    for name in [m for m in sys.modules if m in {p.stem for p in SCRIPTS}]:
+    for name in [m for m in sys.modules if m in NAMES]:
         monkeypatch.delitem(sys.modules, name)  # a sibling loads again from this folder
     namespace = runpy.run_path(str(path), run_name="loaded_by_tests")
     assert callable(namespace.get("main")) or path.name == "campaign.py" and "Campaign" in namespace

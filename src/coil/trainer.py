@@ -458,8 +458,9 @@ def train(config: RunConfig, resume: bool = False, progress: bool = False, on_ev
     run = open_run(config, resume)
     c, env, agent, reward = config, run.env, run.agent, run.reward
     bar = progress_bar(c.train.steps, run.step) if progress else None
-    obs, _ = env.reset(seed=reset_seed(c.train.seed, run.step))
-    env.action_space.seed(reset_seed(c.train.seed, run.step))
+    start_seed = reset_seed(c.train.seed, run.step)
+    obs, _ = env.reset(seed=start_seed)
+    env.action_space.seed(start_seed)
     info, evaluation = {}, None
     while run.step < c.train.steps:
         # act, and store the transition
