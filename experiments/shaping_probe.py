@@ -1,19 +1,19 @@
-"""Does COIL-Forward's learned reward pay for approaching A, where the exact reward pays nothing?
+"""What COIL-Forward's learned reward pays, while it learns, for grabbing A and for approaching it, beside the exact reward.
 
 The learned reward beats the exact one (the simulator oracle) on Stacking Box: in the 2-box grab
 diagnostic (0.479 against 0.384 on 8 seeds, better aim at every distance from A) and in the
 campaign, where the oracle parks just outside A far more often (issue 30). At the end of training
 the two rewards pay Grab-A and the stacking step alike (docs/results.md); this probe asks whether,
-during training, the forward model's counterfactual error pays the approach: a gradient toward A
-that the exact reward, 0 wherever B cannot change A's future, does not give.
+during training, the forward model's counterfactual error pays the grab and the approach more: a
+curriculum toward A that the exact reward, about 0 wherever B cannot change A's future, does not give.
 
 It trains ``--method`` (COIL-Forward) on the grab diagnostic's env (``experiments/grab_diagnostic.py``:
 2 boxes side by side, 15,000 steps) and at every evaluation reads the reward of that checkpoint on
 one fixed set of transitions: 20 episodes of the env's scripted pilot with action noise
 0.3 (``coil.analysis.pilot_play``, first seed 30,000), in which the cursor flies to A, grabs it
 and puts it on B, with the simulator's exact reward of each over 4 states of B beside it. Both
-rewards are given relative to their own mean over the transitions labelled Stack-AB (A put on B,
-the interaction both should pay most), and averaged over the transitions after which the cursor
+rewards are given relative to their own mean over the transitions labelled Stack-AB (A resting on B,
+the lasting interaction), and averaged over the transitions after which the cursor
 holds nothing and no event happens (label No-Event), by the cursor's distance from A's footprint
 (``BANDS``; the first is the grab reach), and over the labels Grab-A and Place-AB.
 Records ``experiments/results/shaping_probe/METHOD-sSEED/`` (config.json, metrics.csv,
