@@ -43,6 +43,7 @@ PLAY_SEED, EPISODES = 30_000, 20
 BANDS = ((0.0, 0.1), (0.1, 0.3), (0.3, 0.6), (0.6, 9.0))  # cursor to A's footprint, world units (0.1: v1's grab reach)
 LABELS = ("Grab-A", "Place-AB", "Stack-AB")  # Stack-AB last: the unit
 GROUPS = [f"gap_{lo}-{hi}" for lo, hi in BANDS] + list(LABELS)
+HOLDING = sb.AGENT_COLUMNS.index("holding")
 FIELDS = ["step"] + [f"{reward}_{key}" for reward in ("learned", "exact") for key in GROUPS] + [f"n_{key}" for key in GROUPS]
 
 
@@ -63,7 +64,7 @@ def shaping(run_dir: Path, data) -> dict:
     names = list(sb.LABELS)
     a, rows = batch.goal[:, 0], torch.arange(len(batch.goal))
     gap = sb.footprint_gap((batch.next_agent[:, :2] - batch.next_objects[rows, a, :2]).numpy(), sb.BOX_HALF)
-    free = (batch.next_agent[:, 2] < 0.5).numpy() & labels[:, names.index("No-Event")]
+    free = (batch.next_agent[:, HOLDING] < 0.5).numpy() & labels[:, names.index("No-Event")]
     groups = {f"gap_{lo}-{hi}": free & (gap >= lo) & (gap < hi) for lo, hi in BANDS} | {name: labels[:, names.index(name)] for name in LABELS}
     row: dict = {"step": last_step(run_dir)}
     for reward, values in (("learned", learned), ("exact", exact)):
@@ -76,7 +77,7 @@ def shaping(run_dir: Path, data) -> dict:
 
 def table(method: str) -> str:
     """The seeds' mean of every field by step, as Markdown."""
-    runs = [list(csv.DictReader(path.open())) for path in sorted((OUT).glob(f"{method}-s*/shaping.csv"))]
+    runs = [list(csv.DictReader(path.open())) for path in sorted(OUT.glob(f"{method}-s*/shaping.csv"))]
     if not runs:
         return f"no records of {method} yet"
     keys = [key for key in FIELDS[1:] if not key.startswith("n_")]
@@ -96,6 +97,7 @@ def main() -> None:
     args = parser.parse_args()
     if not args.table:
         torch.set_num_threads(1)
+        data = None  # the same transitions for every seed, made once
         for seed in args.seeds:
             out = OUT / f"{args.method}-s{seed}"
             if last_step(out) >= args.steps:
@@ -108,7 +110,8 @@ def main() -> None:
                 with path.open("w", newline="") as f:
                     csv.DictWriter(f, fieldnames=FIELDS).writeheader()
 
-            data = pilot_data(config)
+            if data is None:
+                data = pilot_data(config)
 
             def record(_row: dict, out: Path = out, path: Path = path, data=data) -> None:
                 with path.open("a", newline="") as f:
