@@ -11,23 +11,38 @@ reward's own units, where A resting on B gets 1.04 and holding A 0.14 on the pil
 and writes the diagnostic's record (``result.json``: 200 fresh episodes both ways, the failures,
 the aim) under ``experiments/results/grab_diagnostic/hold-pay/``. The oracle without it, the
 same seeds and steps, is the plain diagnostic (``--tag oracle-15k``). Not a config option: the
-exact reward is the oracle's definition. Usage::
+exact reward is the oracle's definition.
+
+``--campaign`` asks whether it moves the full task's plateau too, not only the diagnostic's speed:
+it trains the campaign's 3-object oracle (``benchmarks/results/stacking_box_runs/3obj-oracle-sSEED``,
+its config but for the step count and the buffer file) with the same patch, into
+``experiments/results/hold_probe/3obj-sSEED/``; a finished run's 200 fresh episodes are
+``coil.sweep.fresh_success``'s, as the campaign's report reads them, and its evaluations every 5,000
+steps sit beside the campaign oracle's own. Usage::
 
     python experiments/hold_probe.py --seeds 0 1 [--steps 15000]
     python experiments/grab_diagnostic.py --env v1 --seeds 0 1 --tag oracle-15k   # the oracle as it is
+    python experiments/hold_probe.py --campaign --seeds 0 --steps 60000           # one process per seed
+    python experiments/failures.py experiments/results/hold_probe/3obj-s0 --fresh  # how its failures fail
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+from pathlib import Path
 
 import torch
 from grab_diagnostic import OUT, diagnose, run_config, table
 
 from coil import rewards
 from coil.envs import stacking_box as sb
-from coil.trainer import CHECKPOINT, train
+from coil.sweep import fresh_success
+from coil.trainer import CHECKPOINT, read_config, read_metrics, train
+
+CAMPAIGN_RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "stacking_box_runs"
+CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "hold_probe"
 
 HOLD_PAY = 0.5  # added while A is held: 0.5 + 0.14 against 1.04 on A, about the learned reward's share
 HELD = sb.OBJECT_COLUMNS.index("held")
@@ -41,19 +56,51 @@ def raw_with_hold_pay(self, batch):
     return EXACT_RAW(self, batch) + HOLD_PAY * held_a.float()
 
 
+def campaign_run(seed: int, steps: int) -> Path:
+    """Train the campaign's 3-object oracle of ``seed`` with holding A paid, up to ``steps``
+    (resumable); its directory."""
+    config = read_config(CAMPAIGN_RUNS / f"3obj-oracle-s{seed}")
+    out = CAMPAIGN_OUT / f"3obj-s{seed}"
+    train_config = dataclasses.replace(config.train, steps=steps, out=str(out), save_buffer=False)
+    train(dataclasses.replace(config, train=train_config), resume=(out / CHECKPOINT).exists())
+    return out
+
+
+def campaign_table(seeds: list[int]) -> str:
+    """The patched runs' evaluations beside the campaign oracle's at the same steps, and their
+    fresh success where finished."""
+    lines = ["| seed | step | campaign oracle (50 episodes) | holding A paid (50 episodes) |", "|---|---|---|---|"]
+    for seed in seeds:
+        out = CAMPAIGN_OUT / f"3obj-s{seed}"
+        if not out.exists():
+            continue
+        plain = {int(r["step"]): r["success_rate"] for r in read_metrics(CAMPAIGN_RUNS / f"3obj-oracle-s{seed}")}
+        rows = read_metrics(out)
+        lines += [f"| {seed} | {int(r['step'])} | {plain.get(int(r['step']), '-')} | {r['success_rate']} |" for r in rows]
+        if rows and rows[-1]["step"] >= read_config(out).train.steps and (fresh := fresh_success(out)) is not None:
+            lines.append(f"| {seed} | fresh, 200 episodes (det / sampled) | - | {fresh[0]:.3f} / {fresh[1]:.3f} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    parser.add_argument("--steps", type=int, default=15_000)
+    parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
+    parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object oracle instead of the grab diagnostic")
     parser.add_argument("--table", action="store_true", help="only print the table of the finished runs")
     args = parser.parse_args()
+    torch.set_num_threads(1)
+    rewards.Oracle.raw = raw_with_hold_pay
+    if args.campaign:
+        for seed in [] if args.table else args.seeds:
+            campaign_run(seed, args.steps or 150_000)
+        print(campaign_table(args.seeds))
+        return
     if not args.table:
-        torch.set_num_threads(1)
-        rewards.Oracle.raw = raw_with_hold_pay
         for seed in args.seeds:
             out = OUT / "hold-pay" / f"v1-s{seed}"
             if not (out / "result.json").exists():
-                train(run_config("v1", seed, args.steps, [], out), resume=(out / CHECKPOINT).exists())
+                train(run_config("v1", seed, args.steps or 15_000, [], out), resume=(out / CHECKPOINT).exists())
                 (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
             print(out.name, json.loads((out / "result.json").read_text()), flush=True)
     print(table("hold-pay"))
