@@ -5,7 +5,7 @@ seeds and goals, so its success rate is the run's evaluation at that checkpoint)
 episode by how far it got:
 
 - **success**: A rested directly on B at some step;
-- **A never picked up** (held, or grabbed and stacked within one step), split by the last step: the cursor holds another box, or holds nothing;
+- **A never picked up** (held, or grabbed and stacked within one step), split by the last step: the cursor holds B (the goal's pair the wrong way round), a third box, or nothing;
 - **A picked up, never on B**, split by where A went: onto another box (the wrong box) or never onto any.
 
 For each failure it also says whether the episode ended *stuck*: the cursor moved less than 0.05
@@ -68,7 +68,8 @@ def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
     if first_success is not None:
         kind = "success"
     elif first_grab is None:
-        kind = "A never picked up, cursor ends holding another box" if info["held"] >= 0 else "A never picked up, cursor ends holding nothing"
+        held = int(info["held"])
+        kind = "A never picked up, cursor ends holding " + ("nothing" if held < 0 else "B" if held == b else "a third box")
     else:
         kind = "A picked up, put on another box" if wrong_box else "A picked up, never put on a box"
     to_a = float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())  # Chebyshev distance cursor-A at the end
@@ -126,7 +127,8 @@ def main() -> None:
     print(f"{args.run}: step {step}, {episodes} {'fresh' if args.fresh else 'evaluation'} episodes, {policy}, success {kinds['success'] / episodes:.2f}")
     print("| outcome | episodes | of which stuck at the end | dithering at the end | median step A first picked up | median step of first success |")
     print("|---|---|---|---|---|---|")
-    order = ("success", "A never picked up, cursor ends holding nothing", "A never picked up, cursor ends holding another box", "A picked up, never put on a box", "A picked up, put on another box")
+    never = "A never picked up, cursor ends holding"
+    order = ("success", f"{never} nothing", f"{never} B", f"{never} a third box", "A picked up, never put on a box", "A picked up, put on another box")
     for kind in order:
         rows = [r for r in results if r["kind"] == kind]
         if not rows:
