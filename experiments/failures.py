@@ -22,7 +22,7 @@ homes in on can be read against the footprint where a grab works. ``--fresh`` pl
 campaign report's episodes from seeds training never used (``coil.sweep.FRESH_SEED`` on, 200 of
 them unless ``--episodes``). Usage::
 
-    python experiments/failures.py RUN_DIR [--episodes 50] [--object-scale S] [--stochastic] [--fresh]
+    python experiments/failures.py RUN_DIR [RUN_DIR ...] [--episodes 50] [--object-scale S] [--stochastic] [--fresh]
     python experiments/failures.py RUN_DIR --field 10019
 """
 
@@ -104,7 +104,7 @@ def motion_field(agent, env, seed: int, extent: float = 1.2, spacing: float = 0.
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path)
+    parser.add_argument("runs", type=Path, nargs="+", metavar="run", help="one or more run directories, each reported in turn")
     parser.add_argument("--episodes", type=int, default=None, help="evaluation episodes (default: the run's own eval_episodes)")
     parser.add_argument("--object-scale", type=float, default=None, help="box size (default: the run's own)")
     parser.add_argument("--stochastic", action="store_true", help="sample the policy's actions instead of taking its mean")
@@ -112,9 +112,17 @@ def main() -> None:
     parser.add_argument("--field", type=int, default=None, metavar="SEED", help="print the policy's motion around A in this episode's first state instead")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    agent, config, step = load_agent(args.run)
+    for k, run in enumerate(args.runs):
+        if k:
+            print()
+        report(run, args)
+
+
+def report(run: Path, args: argparse.Namespace) -> None:
+    """Print how ``run``'s final checkpoint fails, as the command line's options ask."""
+    agent, config, step = load_agent(run)
     if not config.train.env_id.startswith("coil/StackingBox-"):
-        raise SystemExit(f"{args.run} is a {config.train.env_id} run; this diagnostic reads Stacking Box runs")
+        raise SystemExit(f"{run} is a {config.train.env_id} run; this diagnostic reads Stacking Box runs")
     env = make_env(config.train, object_scale=args.object_scale)
     if args.field is not None:
         print(motion_field(agent, env, args.field))
@@ -124,7 +132,7 @@ def main() -> None:
     results = [classify(agent, env, first_seed + k, not args.stochastic) for k in range(episodes)]
     kinds = Counter(r["kind"] for r in results)
     policy = "sampled actions" if args.stochastic else "deterministic policy"
-    print(f"{args.run}: step {step}, {episodes} {'fresh' if args.fresh else 'evaluation'} episodes, {policy}, success {kinds['success'] / episodes:.2f}")
+    print(f"{run}: step {step}, {episodes} {'fresh' if args.fresh else 'evaluation'} episodes, {policy}, success {kinds['success'] / episodes:.2f}")
     print("| outcome | episodes | of which stuck at the end | dithering at the end | median step A first picked up | median step of first success |")
     print("|---|---|---|---|---|---|")
     never = "A never picked up, cursor ends holding"
