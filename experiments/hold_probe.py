@@ -56,25 +56,26 @@ def raw_with_hold_pay(self, batch):
     return EXACT_RAW(self, batch) + HOLD_PAY * held_a.float()
 
 
-def campaign_run(seed: int, steps: int) -> Path:
-    """Train the campaign's 3-object oracle of ``seed`` with holding A paid, up to ``steps``
-    (resumable); its directory."""
-    config = read_config(CAMPAIGN_RUNS / f"3obj-oracle-s{seed}")
-    out = CAMPAIGN_OUT / f"3obj-s{seed}"
+def campaign_run(seed: int, steps: int, method: str = "oracle", out: Path | None = None) -> Path:
+    """Train the campaign's 3-object run of ``method`` and ``seed`` (its config but for the step
+    count, the out folder and the buffer file) with whatever patch is in force, up to ``steps``
+    (resumable), into ``out`` (this probe's folder by default); its directory."""
+    config = read_config(CAMPAIGN_RUNS / f"3obj-{method}-s{seed}")
+    out = out or CAMPAIGN_OUT / f"3obj-s{seed}"
     train_config = dataclasses.replace(config.train, steps=steps, out=str(out), save_buffer=False)
     train(dataclasses.replace(config, train=train_config), resume=(out / CHECKPOINT).exists())
     return out
 
 
-def campaign_table(seeds: list[int]) -> str:
-    """The patched runs' evaluations beside the campaign oracle's at the same steps, and their
-    fresh success where finished."""
-    lines = ["| seed | step | campaign oracle (50 episodes) | holding A paid (50 episodes) |", "|---|---|---|---|"]
+def campaign_table(seeds: list[int], label: str = "holding A paid", method: str = "oracle", run_dir=lambda seed: CAMPAIGN_OUT / f"3obj-s{seed}") -> str:
+    """The patched runs' evaluations (``run_dir(seed)``) beside the campaign run's of the same
+    method and seed at the same steps, and their fresh success where finished."""
+    lines = [f"| seed | step | campaign {method} (50 episodes) | {label} (50 episodes) |", "|---|---|---|---|"]
     for seed in seeds:
-        out = CAMPAIGN_OUT / f"3obj-s{seed}"
+        out = run_dir(seed)
         if not out.exists():
             continue
-        plain = {int(r["step"]): r["success_rate"] for r in read_metrics(CAMPAIGN_RUNS / f"3obj-oracle-s{seed}")}
+        plain = {int(r["step"]): r["success_rate"] for r in read_metrics(CAMPAIGN_RUNS / f"3obj-{method}-s{seed}")}
         rows = read_metrics(out)
         lines += [f"| {seed} | {int(r['step'])} | {plain.get(int(r['step']), '-')} | {r['success_rate']} |" for r in rows]
         if rows and rows[-1]["step"] >= read_config(out).train.steps and (fresh := fresh_success(out)) is not None:

@@ -1,0 +1,118 @@
+"""Probe (issue 30): learner changes that might make a grab the reward pays little worth its discount.
+
+``hold_probe.py`` showed that the oracle stops parking beside A when the grab is paid (0.307 ->
+0.607 on the grab diagnostic at 15,000 steps, 0.818 -> 0.938 on the full task), but the exact
+reward is the oracle's definition: the fix has to live in the learner. Each variant here patches
+coil's SAC for the whole process, trains the oracle on the grab diagnostic (``grab_diagnostic.py``:
+2 boxes side by side, 15,000 steps) and writes the diagnostic's record under
+``experiments/results/grab_diagnostic/VARIANT/``, beside ``oracle-15k`` (the oracle as it is) and
+``hold-pay`` (the ceiling):
+
+- ``grab-aux``: the critics' encoder also learns to predict, from (s, a), whether A is held after
+  the step (a logistic head on the critics' features, its binary cross-entropy added to the
+  critics' loss with weight ``AUX_WEIGHT``; the label is A's ``held`` column in the next
+  observation, as the hindsight goals read it: no reward). The critics smear the edge of A's reach
+  0.2-0.5 outward; a loss that is decided exactly at that edge makes the encoder carve it, so the
+  Q heads can put a step into reach apart from a step beside it. Auxiliary tasks on the shared
+  representation are an old device (Jaderberg et al. 2017, "UNREAL").
+- ``optimism``: the actor maximises the larger of the twin critics instead of their mean (the
+  target stays the mean). In the terms of Moskovitz et al. 2021 ("Tactical Optimism and
+  Pessimism") the minimum is beta = -1, the mean beta = 0, this beta = +1; going from the minimum
+  to the mean lifted the oracle (0.723 -> 0.812 on the full task), and the heads disagree most at
+  A's edge, so the next step along that line is a probe.
+
+``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
+``--method`` names another; as ``hold_probe.py --campaign`` does, 150,000 steps) into
+``experiments/results/learner_probe/VARIANT/3obj-METHOD-sSEED``.
+Usage, one process per seed::
+
+    python experiments/learner_probe.py grab-aux --seeds 0 [--steps 15000]
+    python experiments/learner_probe.py grab-aux --table
+    python experiments/learner_probe.py optimism --campaign --seeds 0 [--steps 150000] [--method coil-forward]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from grab_diagnostic import OUT, diagnose, run_config, table
+from hold_probe import HELD, campaign_run, campaign_table
+
+from coil import nets, sac
+from coil.trainer import CHECKPOINT, train
+
+CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
+AUX_WEIGHT = 1.0
+
+PLAIN_CRITIC_INIT, PLAIN_CRITIC_FORWARD, PLAIN_LOSS_Q = nets.TwinCritic.__init__, nets.TwinCritic.forward, sac.compute_loss_q
+
+
+def critic_init_with_aux(self, encoder, action_dim, config):
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
+    self.aux = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)  # logit of "A held after the step"
+
+
+def critic_forward_keeping_features(self, obs, action):
+    x = torch.cat([self.encoder(obs, action), action], dim=-1)  # (B, F + A)
+    self.features = x  # the last call's, for the auxiliary loss
+    return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+
+
+def loss_q_with_aux(ac, batch, reward):
+    """The critics' soft Bellman loss plus the auxiliary one. ``compute_loss_q`` calls the critic on
+    (s, a) last, so its kept features are this batch's."""
+    loss, info = PLAIN_LOSS_Q(ac, batch, reward)
+    rows = torch.arange(len(batch.goal), device=batch.goal.device)
+    label = (batch.next_obs.objects[rows, batch.goal[:, 0], HELD] > 0.5).float()  # (B,)
+    aux = F.binary_cross_entropy_with_logits(ac.critic.aux(ac.critic.features).squeeze(-1), label)
+    return loss + AUX_WEIGHT * aux, {**info, "aux": aux.detach()}
+
+
+def loss_pi_optimistic(ac, obs):
+    """SAC's actor loss with the larger twin critic in place of their mean."""
+    action, logp = ac.actor(obs, generator=ac.generator)
+    q1, q2 = ac.critic(obs, action)
+    return (ac.alpha * logp - torch.maximum(q1, q2)).mean(), logp.detach()
+
+
+def patch(variant: str) -> None:
+    if variant == "grab-aux":
+        nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_with_aux, critic_forward_keeping_features
+        sac.compute_loss_q = loss_q_with_aux
+    elif variant == "optimism":
+        sac.compute_loss_pi = loss_pi_optimistic
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("variant", choices=["grab-aux", "optimism"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
+    parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
+    parser.add_argument("--method", default="oracle", help="with --campaign: whose campaign config (oracle, coil-forward, ...)")
+    parser.add_argument("--table", action="store_true", help="only print the table of the finished runs")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    patch(args.variant)
+    if args.campaign:
+        run_dir = lambda seed: CAMPAIGN_OUT / args.variant / f"3obj-{args.method}-s{seed}"  # noqa: E731
+        for seed in [] if args.table else args.seeds:
+            campaign_run(seed, args.steps or 150_000, args.method, run_dir(seed))
+        print(campaign_table(args.seeds, args.variant, args.method, run_dir))
+        return
+    if not args.table:
+        for seed in args.seeds:
+            out = OUT / args.variant / f"v1-s{seed}"
+            if not (out / "result.json").exists():
+                train(run_config("v1", seed, args.steps or 15_000, [], out), resume=(out / CHECKPOINT).exists())
+                (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
+            print(out.name, json.loads((out / "result.json").read_text()), flush=True)
+    print(table(args.variant))
+
+
+if __name__ == "__main__":
+    main()
