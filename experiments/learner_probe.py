@@ -21,6 +21,13 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   to the mean lifted the oracle (0.723 -> 0.812 on the full task), and the heads disagree most at
   A's edge, so the next step along that line is a probe.
 
+- ``edge-batches``: a quarter of every SAC batch comes from the transitions of the ``EDGE_STEPS``
+  steps up to and including a grab (the cursor holding nothing before it, one episode), each with
+  its hindsight goal (A the box grabbed); the rest is the usual batch. The critics see the edge of
+  A's reach in about 1 of 400 stored rows; change-rich batches (``--reward-change-batch 0.25``)
+  did the same for the reward's model and its rare stacking steps. The rows are chosen from the
+  held flags of the observations, as the hindsight goals are: no reward is read.
+
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
 ``--method`` names another; as ``hold_probe.py --campaign`` does, 150,000 steps) into
 ``experiments/results/learner_probe/VARIANT/3obj-METHOD-sSEED``.
@@ -37,18 +44,21 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from grab_diagnostic import OUT, diagnose, run_config, table
 from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
+from coil.buffer import ReplayBuffer, held_object, relabel_goals
 from coil.trainer import CHECKPOINT, train
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
+EDGE_FRACTION, EDGE_STEPS = 0.25, 5  # 5 steps: 1 world unit at full speed, where the parks lie
 
-PLAIN_CRITIC_INIT, PLAIN_CRITIC_FORWARD, PLAIN_LOSS_Q = nets.TwinCritic.__init__, nets.TwinCritic.forward, sac.compute_loss_q
+PLAIN_CRITIC_INIT, PLAIN_LOSS_Q, PLAIN_SAMPLE = nets.TwinCritic.__init__, sac.compute_loss_q, ReplayBuffer.sample
 
 
 def critic_init_with_aux(self, encoder, action_dim, config):
@@ -79,17 +89,52 @@ def loss_pi_optimistic(ac, obs):
     return (ac.alpha * logp - torch.maximum(q1, q2)).mean(), logp.detach()
 
 
+def edge_rows(buffer: ReplayBuffer) -> np.ndarray:
+    """The stored rows at most ``EDGE_STEPS - 1`` steps before a grab, the grab's included, in which the
+    cursor holds nothing and which lie in the grab's episode (the buffer must not have wrapped)."""
+    n = buffer.size
+    held_now = held_object(buffer.objects[:n], buffer.held_column)
+    held_next = held_object(buffer.next_objects[:n], buffer.held_column)
+    follows = buffer._follows(np.arange(n - 1), np.arange(1, n))  # row i + 1 is the step after row i
+    grabs = np.flatnonzero((held_now < 0) & (held_next >= 0))
+    rows, alive = [grabs], np.ones(len(grabs), dtype=bool)
+    for k in range(1, EDGE_STEPS):
+        row = grabs - k
+        alive &= row >= 0
+        alive[alive] &= follows[row[alive]] & (held_now[row[alive]] < 0)
+        rows.append(row[alive])
+    return np.concatenate(rows)
+
+
+def sample_with_edges(self, batch_size, rng, relabel=0.0, changes=0.0):
+    """The agent's batches (no change-rich rows: those are the reward model's) with their last
+    ``EDGE_FRACTION`` from :func:`edge_rows`, relabelled with their hindsight goals."""
+    if changes > 0 or self.held_column is None or self.capacity <= self.size:
+        return PLAIN_SAMPLE(self, batch_size, rng, relabel, changes)
+    idx = self._starts(batch_size, rng)
+    goal = self._goals(idx, rng, relabel)
+    pool, _ = self._cached("edge_rows", lambda: edge_rows(self))
+    m = int(round(EDGE_FRACTION * batch_size))
+    if len(pool) and m:
+        pick = pool[rng.integers(0, len(pool), size=m)]
+        idx[-m:] = pick
+        goal[-m:] = relabel_goals(self.goal[pick].astype(np.int64), 1.0, self.objects.shape[1], rng, self.hindsight(pick))
+    return self._batch(idx, goal)
+
+
 def patch(variant: str) -> None:
     if variant == "grab-aux":
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_with_aux, critic_forward_keeping_features
         sac.compute_loss_q = loss_q_with_aux
     elif variant == "optimism":
         sac.compute_loss_pi = loss_pi_optimistic
+    elif variant == "edge-batches":
+        ReplayBuffer.sample = sample_with_edges
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "optimism"])
+    parser.add_argument("variant", choices=["grab-aux", "optimism", "edge-batches"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
