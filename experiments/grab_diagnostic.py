@@ -80,6 +80,11 @@ for version, env_class in (("v1", sb.StackingBoxEnv), ("v0", sb.StackingBoxV0Env
 
 def run_config(version: str, seed: int, steps: int, overrides: list[str], out: Path) -> RunConfig:
     config = RunConfig(train=TrainConfig(env_id=ENVS[version], method="oracle", num_objects=2, steps=steps, seed=seed, eval_every=2_500, out=str(out)))
+    return with_overrides(config, overrides)
+
+
+def with_overrides(config: RunConfig, overrides: list[str]) -> RunConfig:
+    """``config`` with each ``SECTION.FIELD=VALUE`` of ``overrides`` set (``--set``)."""
     sections = config.to_dict()
     for item in overrides:
         key, _, value = item.partition("=")

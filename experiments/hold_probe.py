@@ -34,7 +34,7 @@ import json
 from pathlib import Path
 
 import torch
-from grab_diagnostic import OUT, diagnose, run_config, table
+from grab_diagnostic import OUT, diagnose, run_config, table, with_overrides
 
 from coil import rewards
 from coil.envs import stacking_box as sb
@@ -56,11 +56,12 @@ def raw_with_hold_pay(self, batch):
     return EXACT_RAW(self, batch) + HOLD_PAY * held_a.float()
 
 
-def campaign_run(seed: int, steps: int, method: str = "oracle", out: Path | None = None) -> Path:
+def campaign_run(seed: int, steps: int, method: str = "oracle", out: Path | None = None, overrides: tuple[str, ...] = ()) -> Path:
     """Train the campaign's 3-object run of ``method`` and ``seed`` (its config but for the step
-    count, the out folder and the buffer file) with whatever patch is in force, up to ``steps``
-    (resumable), into ``out`` (this probe's folder by default); its directory."""
-    config = read_config(CAMPAIGN_RUNS / f"3obj-{method}-s{seed}")
+    count, the out folder, the buffer file and any ``SECTION.FIELD=VALUE`` of ``overrides``) with
+    whatever patch is in force, up to ``steps`` (resumable), into ``out`` (this probe's folder by
+    default); its directory."""
+    config = with_overrides(read_config(CAMPAIGN_RUNS / f"3obj-{method}-s{seed}"), list(overrides))
     out = out or CAMPAIGN_OUT / f"3obj-s{seed}"
     train_config = dataclasses.replace(config.train, steps=steps, out=str(out), save_buffer=False)
     train(dataclasses.replace(config, train=train_config), resume=(out / CHECKPOINT).exists())

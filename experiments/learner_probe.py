@@ -36,6 +36,7 @@ Usage, one process per seed::
     python experiments/learner_probe.py grab-aux --seeds 0 [--steps 15000]
     python experiments/learner_probe.py grab-aux --table
     python experiments/learner_probe.py optimism --campaign --seeds 0 [--steps 150000] [--method coil-forward]
+    python experiments/learner_probe.py plain --campaign --set sac.gamma=0.9 --tag gamma-0.9 --seeds 0
 """
 
 from __future__ import annotations
@@ -130,33 +131,37 @@ def patch(variant: str) -> None:
         sac.compute_loss_pi = loss_pi_optimistic
     elif variant == "edge-batches":
         ReplayBuffer.sample = sample_with_edges
+    # "plain": coil as it is, for --set alone
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "optimism", "edge-batches"])
+    parser.add_argument("variant", choices=["grab-aux", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
     parser.add_argument("--method", default="oracle", help="with --campaign: whose campaign config (oracle, coil-forward, ...)")
+    parser.add_argument("--set", dest="overrides", nargs="*", default=[], metavar="SECTION.FIELD=VALUE", help="config changes on top")
+    parser.add_argument("--tag", default=None, help="the record's folder; default: the variant")
     parser.add_argument("--table", action="store_true", help="only print the table of the finished runs")
     args = parser.parse_args()
+    tag = args.tag or args.variant
     torch.set_num_threads(1)
     patch(args.variant)
     if args.campaign:
-        run_dir = lambda seed: CAMPAIGN_OUT / args.variant / f"3obj-{args.method}-s{seed}"  # noqa: E731
+        run_dir = lambda seed: CAMPAIGN_OUT / tag / f"3obj-{args.method}-s{seed}"  # noqa: E731
         for seed in [] if args.table else args.seeds:
-            campaign_run(seed, args.steps or 150_000, args.method, run_dir(seed))
-        print(campaign_table(args.seeds, args.variant, args.method, run_dir))
+            campaign_run(seed, args.steps or 150_000, args.method, run_dir(seed), args.overrides)
+        print(campaign_table(args.seeds, tag, args.method, run_dir))
         return
     if not args.table:
         for seed in args.seeds:
-            out = OUT / args.variant / f"v1-s{seed}"
+            out = OUT / tag / f"v1-s{seed}"
             if not (out / "result.json").exists():
-                train(run_config("v1", seed, args.steps or 15_000, [], out), resume=(out / CHECKPOINT).exists())
+                train(run_config("v1", seed, args.steps or 15_000, args.overrides, out), resume=(out / CHECKPOINT).exists())
                 (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
             print(out.name, json.loads((out / "result.json").read_text()), flush=True)
-    print(table(args.variant))
+    print(table(tag))
 
 
 if __name__ == "__main__":
