@@ -189,6 +189,15 @@ def diagnose(run_dir: Path) -> dict:
     return result
 
 
+def diagnosed_run(config: RunConfig, out: Path) -> dict:
+    """Train ``config`` into ``out`` (resumable) unless its ``result.json`` exists, then write and
+    return that record (:func:`diagnose`)."""
+    if not (out / "result.json").exists():
+        train(config, resume=(out / CHECKPOINT).exists())
+        (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
+    return json.loads((out / "result.json").read_text())
+
+
 def table(tag: str) -> str:
     groups: dict[str, list[dict]] = {}
     for path in sorted((OUT / tag).glob("*/result.json")):
@@ -224,11 +233,7 @@ def main() -> None:
         for version in args.env:
             for seed in args.seeds:
                 out = OUT / args.tag / f"{version}-s{seed}"
-                if not (out / "result.json").exists():
-                    config = run_config(version, seed, args.steps, args.overrides, out)
-                    train(config, resume=(out / CHECKPOINT).exists())
-                    (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
-                print(out.name, json.loads((out / "result.json").read_text()), flush=True)
+                print(out.name, diagnosed_run(run_config(version, seed, args.steps, args.overrides, out), out), flush=True)
     print(table(args.tag))
 
 

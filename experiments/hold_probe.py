@@ -30,11 +30,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import torch
-from grab_diagnostic import OUT, diagnose, run_config, table, with_overrides
+from grab_diagnostic import OUT, diagnosed_run, run_config, table, with_overrides
 
 from coil import rewards
 from coil.envs import stacking_box as sb
@@ -101,10 +100,7 @@ def main() -> None:
     if not args.table:
         for seed in args.seeds:
             out = OUT / "hold-pay" / f"v1-s{seed}"
-            if not (out / "result.json").exists():
-                train(run_config("v1", seed, args.steps or 15_000, [], out), resume=(out / CHECKPOINT).exists())
-                (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
-            print(out.name, json.loads((out / "result.json").read_text()), flush=True)
+            print(out.name, diagnosed_run(run_config("v1", seed, args.steps or 15_000, [], out), out), flush=True)
     print(table("hold-pay"))
 
 

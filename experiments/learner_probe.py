@@ -20,13 +20,12 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   Pessimism") the minimum is beta = -1, the mean beta = 0, this beta = +1; going from the minimum
   to the mean lifted the oracle (0.723 -> 0.812 on the full task), and the heads disagree most at
   A's edge, so the next step along that line is a probe.
-
 - ``edge-batches``: a quarter of every SAC batch comes from the transitions of the ``EDGE_STEPS``
   steps up to and including a grab (the cursor holding nothing before it, one episode), each with
-  its hindsight goal (A the box grabbed); the rest is the usual batch. The critics see the edge of
-  A's reach in about 1 of 400 stored rows; change-rich batches (``--reward-change-batch 0.25``)
-  did the same for the reward's model and its rare stacking steps. The rows are chosen from the
+  its hindsight goal (A the box grabbed); the rest is the usual batch, as change-rich batches
+  (``--reward-change-batch 0.25``) do for the reward's model and its rare stacking steps. The rows are chosen from the
   held flags of the observations, as the hindsight goals are: no reward is read.
+- ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
 ``--method`` names another; as ``hold_probe.py --campaign`` does, 150,000 steps) into
@@ -42,18 +41,16 @@ Usage, one process per seed::
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-from grab_diagnostic import OUT, diagnose, run_config, table
+from grab_diagnostic import OUT, diagnosed_run, run_config, table
 from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
 from coil.buffer import ReplayBuffer, held_object, relabel_goals
-from coil.trainer import CHECKPOINT, train
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
@@ -157,10 +154,7 @@ def main() -> None:
     if not args.table:
         for seed in args.seeds:
             out = OUT / tag / f"v1-s{seed}"
-            if not (out / "result.json").exists():
-                train(run_config("v1", seed, args.steps or 15_000, args.overrides, out), resume=(out / CHECKPOINT).exists())
-                (out / "result.json").write_text(json.dumps(diagnose(out), indent=2) + "\n")
-            print(out.name, json.loads((out / "result.json").read_text()), flush=True)
+            print(out.name, diagnosed_run(run_config("v1", seed, args.steps or 15_000, args.overrides, out), out), flush=True)
     print(table(tag))
 
 
