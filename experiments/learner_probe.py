@@ -25,6 +25,15 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   its hindsight goal (A the box grabbed); the rest is the usual batch, as change-rich batches
   (``--reward-change-batch 0.25``) do for the reward's model and its rare stacking steps. The rows are chosen from the
   held flags of the observations, as the hindsight goals are: no reward is read.
+- ``ensemble``: ``ENSEMBLE`` Q heads on the critics' shared encoder instead of two, each regressed on
+  its own against the target, combined by their mean wherever the twin critics' mean is read (the
+  target and the actor's loss). At the parks the critics' action gap is 0.1-1% of Q, below the
+  heads' disagreement; the mean of two heads instead of their minimum lifted the oracle, and an
+  ensemble's mean averages the heads' noise further down (REDQ, Chen et al. 2021, ensembles
+  critics for the same reason, with a minimum over a random pair as its target).
+- ``wide-critic``: the critics (their encoder and heads) ``WIDE`` wide, the actor and any reward
+  model as configured (``net.hidden``), to tell whether a lift of ``--set net.hidden=128`` is the
+  critics' precision or the actor's.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
@@ -41,6 +50,7 @@ Usage, one process per seed::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +64,8 @@ from coil.buffer import ReplayBuffer, held_object, relabel_goals
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
+ENSEMBLE = 10
+WIDE = 128
 EDGE_FRACTION, EDGE_STEPS = 0.25, 5  # 5 steps: 1 world unit at full speed, where the parks lie
 
 PLAIN_CRITIC_INIT, PLAIN_LOSS_Q, PLAIN_SAMPLE = nets.TwinCritic.__init__, sac.compute_loss_q, ReplayBuffer.sample
@@ -78,6 +90,31 @@ def loss_q_with_aux(ac, batch, reward):
     label = (batch.next_obs.objects[rows, batch.goal[:, 0], HELD] > 0.5).float()  # (B,)
     aux = F.binary_cross_entropy_with_logits(ac.critic.aux(ac.critic.features).squeeze(-1), label)
     return loss + AUX_WEIGHT * aux, {**info, "aux": aux.detach()}
+
+
+def critic_init_ensemble(self, encoder, action_dim, config):
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
+    self.more = torch.nn.ModuleList(nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers) for _ in range(ENSEMBLE - 2))
+
+
+def critic_forward_ensemble(self, obs, action):
+    """Every head's Q, kept as ``self.q_all`` (K, B); returned as the means of the even and the odd
+    heads, whose mean (``sac.twin_mean``) is the mean of all K."""
+    x = torch.cat([self.encoder(obs, action), action], dim=-1)  # (B, F + A)
+    self.q_all = torch.stack([self.q1(x), self.q2(x), *(head(x) for head in self.more)]).squeeze(-1)  # (K, B)
+    return self.q_all[0::2].mean(0), self.q_all[1::2].mean(0)
+
+
+def loss_q_ensemble(ac, batch, reward):
+    """``sac.compute_loss_q`` with every head regressed on the target (the target heads' mean), the
+    squared errors averaged over heads and rows (for K = 2, coil's loss)."""
+    with torch.no_grad():
+        a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
+        q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)
+        target = reward + ac.config.gamma * (1.0 - batch.done) * (sac.twin_mean(q1_t, q2_t) - ac.alpha * logp_next)  # (B,)
+    q1, _ = ac.critic(batch.obs, batch.action)
+    loss = (ac.critic.q_all - target).pow(2).mean()
+    return loss, {"q1": q1.detach().mean(), "q_target": target.mean(), "q_spread": ac.critic.q_all.detach().std(0).mean()}
 
 
 def loss_pi_optimistic(ac, obs):
@@ -120,10 +157,24 @@ def sample_with_edges(self, batch_size, rng, relabel=0.0, changes=0.0):
     return self._batch(idx, goal)
 
 
+def make_encoder_wide_with_action(kind, dims, extra_dim, config):
+    """``nets.make_encoder``, ``WIDE`` wide for the encoder that reads the action (the critics')."""
+    return nets.make_encoder(kind, dims, extra_dim, dataclasses.replace(config, hidden=WIDE) if extra_dim else config)
+
+
+def wide_twin_critic(encoder, action_dim, config):
+    return nets.TwinCritic(encoder, action_dim, dataclasses.replace(config, hidden=WIDE))
+
+
 def patch(variant: str) -> None:
     if variant == "grab-aux":
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_with_aux, critic_forward_keeping_features
         sac.compute_loss_q = loss_q_with_aux
+    elif variant == "ensemble":
+        nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_ensemble, critic_forward_ensemble
+        sac.compute_loss_q = loss_q_ensemble
+    elif variant == "wide-critic":
+        sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
     elif variant == "optimism":
         sac.compute_loss_pi = loss_pi_optimistic
     elif variant == "edge-batches":
@@ -133,7 +184,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
