@@ -45,6 +45,10 @@ Usage, one process per seed::
     python experiments/learner_probe.py grab-aux --table
     python experiments/learner_probe.py optimism --campaign --seeds 0 [--steps 150000] [--method coil-forward]
     python experiments/learner_probe.py plain --campaign --set sac.gamma=0.9 --tag gamma-0.9 --seeds 0
+    python experiments/learner_probe.py plain --campaign --set net.hidden=128 --tag hidden-128 --seeds 0 --method coil-forward
+
+What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
+"Every layer twice as wide".
 """
 
 from __future__ import annotations
