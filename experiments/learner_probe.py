@@ -27,9 +27,9 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   held flags of the observations, as the hindsight goals are: no reward is read.
 - ``ensemble``: ``ENSEMBLE`` Q heads on the critics' shared encoder instead of two, each regressed on
   its own against the target, combined by their mean wherever the twin critics' mean is read (the
-  target and the actor's loss). At the parks the critics' action gap is 0.1-1% of Q, below the
-  heads' disagreement; the mean of two heads instead of their minimum lifted the oracle, and an
-  ensemble's mean averages the heads' noise further down (REDQ, Chen et al. 2021, ensembles
+  target and the actor's loss). At the parks the critics' action gap is 0.1-1% of Q; the mean of
+  two heads instead of their minimum lifted the oracle, and an ensemble's mean averages the heads'
+  noise further down (REDQ, Chen et al. 2021, ensembles
   critics for the same reason, with a minimum over a random pair as its target).
 - ``wide-critic``: the critics (their encoder and heads) ``WIDE`` wide, the actor and any reward
   model as configured (``net.hidden``), to tell whether a lift of ``--set net.hidden=128`` is the
@@ -110,12 +110,9 @@ def critic_forward_ensemble(self, obs, action):
 
 
 def loss_q_ensemble(ac, batch, reward):
-    """``sac.compute_loss_q`` with every head regressed on the target (the target heads' mean), the
-    squared errors averaged over heads and rows (for K = 2, coil's loss)."""
-    with torch.no_grad():
-        a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
-        q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)
-        target = reward + ac.config.gamma * (1.0 - batch.done) * (sac.twin_mean(q1_t, q2_t) - ac.alpha * logp_next)  # (B,)
+    """``sac.compute_loss_q`` with every head regressed on ``sac.soft_target`` (the target heads'
+    mean), the squared errors averaged over heads and rows (for K = 2, coil's loss)."""
+    target = sac.soft_target(ac, batch, reward)  # (B,)
     q1, _ = ac.critic(batch.obs, batch.action)
     loss = (ac.critic.q_all - target).pow(2).mean()
     return loss, {"q1": q1.detach().mean(), "q_target": target.mean(), "q_spread": ac.critic.q_all.detach().std(0).mean()}

@@ -48,15 +48,19 @@ def twin_mean(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     return 0.5 * (q1 + q2)
 
 
+@torch.no_grad()
+def soft_target(ac: "SAC", batch: Batch, reward: torch.Tensor) -> torch.Tensor:
+    """The critics' soft target (Haarnoja et al. 2018, eq. 5, with twin critics):
+    r + gamma (1 - d) (mean Q_targ(s', a') - alpha log pi(a'|s')), a' ~ pi(. | s'). (B,)"""
+    a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
+    q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)  # (B,) each
+    return reward + ac.config.gamma * (1.0 - batch.done) * (twin_mean(q1_t, q2_t) - ac.alpha * logp_next)
+
+
 def compute_loss_q(ac: "SAC", batch: Batch, reward: torch.Tensor):
-    """Soft Bellman error of both critics against the soft target (Haarnoja et al. 2018, eq. 5,
-    with twin critics): r + gamma (1 - d) (mean Q_targ(s', a') - alpha log pi(a'|s')),
-    a' ~ pi(. | s'). Returns the loss and diagnostics."""
-    alpha, gamma = ac.alpha, ac.config.gamma
-    with torch.no_grad():
-        a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
-        q1_t, q2_t = ac.critic_target(batch.next_obs, a_next)  # (B,) each
-        target = reward + gamma * (1.0 - batch.done) * (twin_mean(q1_t, q2_t) - alpha * logp_next)  # (B,)
+    """Soft Bellman error of both critics against :func:`soft_target`. Returns the loss and
+    diagnostics."""
+    target = soft_target(ac, batch, reward)
     q1, q2 = ac.critic(batch.obs, batch.action)
     loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
     return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
