@@ -34,11 +34,20 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
 - ``wide-critic``: the critics (their encoder and heads) ``WIDE`` wide, the actor and any reward
   model as configured (``net.hidden``), to tell whether a lift of ``--set net.hidden=128`` is the
   critics' precision or the actor's.
+- ``crossq``: the critics of CrossQ (Bhatt et al. 2024, hypothesis (d) of issue 30: a learner of
+  the same family known for precise critics): batch normalisation before every linear layer of
+  the Q heads (momentum 0.01, eps 0.001, as sb3-contrib's CrossQ; its Batch Renorm is plain batch
+  normalisation for the first 100,000 of its calls, longer than these runs), no target critics,
+  and one pass of the critics over (s, a) and (s', a') together, so the normalisation's
+  statistics are those of both; the actor's loss reads the critics with the running statistics.
+  The optimiser, the width and the twin critics' mean stay coil's.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
 ``--method`` names another; as ``hold_probe.py --campaign`` does, 150,000 steps) into
-``experiments/results/learner_probe/VARIANT/3obj-METHOD-sSEED``.
+``experiments/results/learner_probe/VARIANT/3obj-METHOD-sSEED``; ``--failures`` then prints
+``failures.py --fresh`` of each finished run, under the variant's patch (which its checkpoint
+needs).
 Usage, one process per seed::
 
     python experiments/learner_probe.py grab-aux --seeds 0 [--steps 15000]
@@ -46,6 +55,7 @@ Usage, one process per seed::
     python experiments/learner_probe.py optimism --campaign --seeds 0 [--steps 150000] [--method coil-forward]
     python experiments/learner_probe.py plain --campaign --set sac.gamma=0.9 --tag gamma-0.9 --seeds 0
     python experiments/learner_probe.py plain --campaign --set net.hidden=128 --tag hidden-128 --seeds 0 --method coil-forward
+    python experiments/learner_probe.py wide-critic --campaign --method coil-forward --seeds 0 1 --table --failures
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
 "Every layer twice as wide".
@@ -60,11 +70,12 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from failures import report
 from grab_diagnostic import OUT, diagnosed_run, run_config, table
 from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
-from coil.buffer import ReplayBuffer, held_object, relabel_goals
+from coil.buffer import Obs, ReplayBuffer, held_object, relabel_goals
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
@@ -158,6 +169,40 @@ def sample_with_edges(self, batch_size, rng, relabel=0.0, changes=0.0):
     return self._batch(idx, goal)
 
 
+def normalised_mlp(in_dim, hidden, out_dim, layers):
+    """``nets.mlp`` with batch normalisation before every linear layer (CrossQ's critic)."""
+    mods, d = [], in_dim
+    for _ in range(layers):
+        mods += [torch.nn.BatchNorm1d(d, momentum=0.01, eps=1e-3), torch.nn.Linear(d, hidden), torch.nn.ReLU()]
+        d = hidden
+    return torch.nn.Sequential(*mods, torch.nn.BatchNorm1d(d, momentum=0.01, eps=1e-3), torch.nn.Linear(d, out_dim))
+
+
+def critic_init_crossq(self, encoder, action_dim, config):
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
+    self.q1 = normalised_mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+    self.q2 = normalised_mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+    self.eval()  # the running statistics, but in the critics' loss
+
+
+def loss_q_crossq(ac, batch, reward):
+    """CrossQ's critic loss: one pass over (s, a) and (s', a' ~ pi) in training mode (the batch
+    statistics of both), the target from the second half, detached; no target critics. The
+    critics are left in evaluation mode, so the actor's loss reads the running statistics."""
+    with torch.no_grad():
+        a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
+    both = Obs(*(torch.cat([now, nxt]) for now, nxt in zip(batch.obs, batch.next_obs)))  # (2B, ...)
+    ac.critic.train()
+    q1_all, q2_all = ac.critic(both, torch.cat([batch.action, a_next]))  # (2B,) each
+    ac.critic.eval()
+    n = len(reward)
+    q1, q2 = q1_all[:n], q2_all[:n]
+    next_q = sac.twin_mean(q1_all[n:], q2_all[n:]).detach()
+    target = reward + ac.config.gamma * (1.0 - batch.done) * (next_q - ac.alpha * logp_next)
+    loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
+    return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
+
+
 def make_encoder_wide_with_action(kind, dims, extra_dim, config):
     """``nets.make_encoder``, ``WIDE`` wide for the encoder that reads the action (the critics')."""
     return nets.make_encoder(kind, dims, extra_dim, dataclasses.replace(config, hidden=WIDE) if extra_dim else config)
@@ -176,6 +221,9 @@ def patch(variant: str) -> None:
         sac.compute_loss_q = loss_q_ensemble
     elif variant == "wide-critic":
         sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
+    elif variant == "crossq":
+        nets.TwinCritic.__init__ = critic_init_crossq
+        sac.compute_loss_q = loss_q_crossq
     elif variant == "optimism":
         sac.compute_loss_pi = loss_pi_optimistic
     elif variant == "edge-batches":
@@ -185,7 +233,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "crossq", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
@@ -193,6 +241,7 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", nargs="*", default=[], metavar="SECTION.FIELD=VALUE", help="config changes on top")
     parser.add_argument("--tag", default=None, help="the record's folder; default: the variant")
     parser.add_argument("--table", action="store_true", help="only print the table of the finished runs")
+    parser.add_argument("--failures", action="store_true", help="with --campaign: then failures.py --fresh on each finished run, under the patch")
     args = parser.parse_args()
     tag = args.tag or args.variant
     torch.set_num_threads(1)
@@ -202,6 +251,9 @@ def main() -> None:
         for seed in [] if args.table else args.seeds:
             campaign_run(seed, args.steps or 150_000, args.method, run_dir(seed), args.overrides)
         print(campaign_table(args.seeds, tag, args.method, run_dir))
+        for seed in args.seeds if args.failures else []:
+            print()
+            report(run_dir(seed), argparse.Namespace(episodes=None, object_scale=None, stochastic=False, fresh=True, field=None))
         return
     if not args.table:
         for seed in args.seeds:
