@@ -34,13 +34,6 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
 - ``wide-critic``: the critics (their encoder and heads) ``WIDE`` wide, the actor and any reward
   model as configured (``net.hidden``), to tell whether a lift of ``--set net.hidden=128`` is the
   critics' precision or the actor's.
-- ``crossq``: the critics of CrossQ (Bhatt et al. 2024, hypothesis (d) of issue 30: a learner of
-  the same family known for precise critics): batch normalisation before every linear layer of
-  the Q heads (momentum 0.01, eps 0.001, as sb3-contrib's CrossQ; its Batch Renorm is plain batch
-  normalisation for the first 100,000 of its calls, longer than these runs), no target critics,
-  and one pass of the critics over (s, a) and (s', a') together, so the normalisation's
-  statistics are those of both; the actor's loss reads the critics with the running statistics.
-  The optimiser, the width and the twin critics' mean stay coil's.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
@@ -75,7 +68,7 @@ from grab_diagnostic import OUT, diagnosed_run, run_config, table
 from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
-from coil.buffer import Obs, ReplayBuffer, held_object, relabel_goals
+from coil.buffer import ReplayBuffer, held_object, relabel_goals
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
@@ -84,6 +77,8 @@ WIDE = 128
 EDGE_FRACTION, EDGE_STEPS = 0.25, 5  # 5 steps: 1 world unit at full speed, where the parks lie
 
 PLAIN_CRITIC_INIT, PLAIN_LOSS_Q, PLAIN_SAMPLE = nets.TwinCritic.__init__, sac.compute_loss_q, ReplayBuffer.sample
+PLAIN_ACTOR_INIT = nets.Actor.__init__
+HOLDING = 2  # Stacking Box's agent columns: x, y, holding
 
 
 def critic_init_with_aux(self, encoder, action_dim, config):
@@ -169,38 +164,32 @@ def sample_with_edges(self, batch_size, rng, relabel=0.0, changes=0.0):
     return self._batch(idx, goal)
 
 
-def normalised_mlp(in_dim, hidden, out_dim, layers):
-    """``nets.mlp`` with batch normalisation before every linear layer (CrossQ's critic)."""
-    mods, d = [], in_dim
-    for _ in range(layers):
-        mods += [torch.nn.BatchNorm1d(d, momentum=0.01, eps=1e-3), torch.nn.Linear(d, hidden), torch.nn.ReLU()]
-        d = hidden
-    return torch.nn.Sequential(*mods, torch.nn.BatchNorm1d(d, momentum=0.01, eps=1e-3), torch.nn.Linear(d, out_dim))
+def holding(obs):
+    """(B, 1) bool: the cursor holds a box."""
+    return obs.agent[:, HOLDING : HOLDING + 1] > 0.5
 
 
-def critic_init_crossq(self, encoder, action_dim, config):
+def actor_init_holding_heads(self, encoder, action_dim, config):
+    PLAIN_ACTOR_INIT(self, encoder, action_dim, config)
+    self.head_holding = nets.mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
+
+
+def actor_distribution_holding_heads(self, obs):
+    x = self.encoder(obs)  # (B, F)
+    mu, log_std = torch.where(holding(obs), self.head_holding(x), self.head(x)).chunk(2, dim=-1)  # (B, A) each
+    return mu, log_std.clamp(nets.LOG_STD_MIN, nets.LOG_STD_MAX)
+
+
+def critic_init_holding_heads(self, encoder, action_dim, config):
     PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
-    self.q1 = normalised_mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-    self.q2 = normalised_mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-    self.eval()  # the running statistics, but in the critics' loss
+    self.q1_holding = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+    self.q2_holding = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
 
 
-def loss_q_crossq(ac, batch, reward):
-    """CrossQ's critic loss: one pass over (s, a) and (s', a' ~ pi) in training mode (the batch
-    statistics of both), the target from the second half, detached; no target critics. The
-    critics are left in evaluation mode, so the actor's loss reads the running statistics."""
-    with torch.no_grad():
-        a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)  # (B, A), (B,)
-    both = Obs(*(torch.cat([now, nxt]) for now, nxt in zip(batch.obs, batch.next_obs)))  # (2B, ...)
-    ac.critic.train()
-    q1_all, q2_all = ac.critic(both, torch.cat([batch.action, a_next]))  # (2B,) each
-    ac.critic.eval()
-    n = len(reward)
-    q1, q2 = q1_all[:n], q2_all[:n]
-    next_q = sac.twin_mean(q1_all[n:], q2_all[n:]).detach()
-    target = reward + ac.config.gamma * (1.0 - batch.done) * (next_q - ac.alpha * logp_next)
-    loss = (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2).mean()
-    return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
+def critic_forward_holding_heads(self, obs, action):
+    x = torch.cat([self.encoder(obs, action), action], dim=-1)  # (B, F + A)
+    h = holding(obs)
+    return torch.where(h, self.q1_holding(x), self.q1(x)).squeeze(-1), torch.where(h, self.q2_holding(x), self.q2(x)).squeeze(-1)
 
 
 def make_encoder_wide_with_action(kind, dims, extra_dim, config):
@@ -221,9 +210,9 @@ def patch(variant: str) -> None:
         sac.compute_loss_q = loss_q_ensemble
     elif variant == "wide-critic":
         sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
-    elif variant == "crossq":
-        nets.TwinCritic.__init__ = critic_init_crossq
-        sac.compute_loss_q = loss_q_crossq
+    elif variant == "holding-heads":
+        nets.Actor.__init__, nets.Actor.distribution = actor_init_holding_heads, actor_distribution_holding_heads
+        nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_holding_heads, critic_forward_holding_heads
     elif variant == "optimism":
         sac.compute_loss_pi = loss_pi_optimistic
     elif variant == "edge-batches":
@@ -233,7 +222,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "crossq", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "holding-heads", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
