@@ -69,6 +69,7 @@ from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
 from coil.buffer import ReplayBuffer, held_object, relabel_goals
+from coil.envs.stacking_box import AGENT_COLUMNS
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
@@ -78,7 +79,7 @@ EDGE_FRACTION, EDGE_STEPS = 0.25, 5  # 5 steps: 1 world unit at full speed, wher
 
 PLAIN_CRITIC_INIT, PLAIN_LOSS_Q, PLAIN_SAMPLE = nets.TwinCritic.__init__, sac.compute_loss_q, ReplayBuffer.sample
 PLAIN_ACTOR_INIT = nets.Actor.__init__
-HOLDING = 2  # Stacking Box's agent columns: x, y, holding
+HOLDING = AGENT_COLUMNS.index("holding")  # the agent column the holding-heads variant splits on
 
 
 def critic_init_with_aux(self, encoder, action_dim, config):
