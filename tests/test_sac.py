@@ -12,7 +12,7 @@ import torch
 import coil  # noqa: F401
 from coil.buffer import ReplayBuffer
 from coil.config import BufferConfig, NetConfig, SACConfig
-from coil.sac import SAC, compute_loss_pi, compute_loss_q, polyak_update, twin_mean
+from coil.sac import SAC, compute_loss_pi, compute_loss_q, holding_column, polyak_update, twin_mean
 
 SMALL = NetConfig(hidden=32, heads=2, mlp_layers=2)
 
@@ -148,6 +148,36 @@ def test_the_critics_attention_reads_the_action():
     one, other = torch.zeros(8, 3), torch.ones(8, 3)
     with torch.no_grad():
         assert not torch.allclose(agent.critic.encoder(obs, one), agent.critic.encoder(obs, other))
+
+
+def test_the_heads_split_on_the_agents_holding_flag():
+    """With the env's ``holding_column`` the actor's head and each Q head have a twin for the rows
+    where the agent holds an object: those rows read only the twins, the others only the first
+    heads, on the same encoders (``nets.by_holding``); without it, or with
+    ``NetConfig(holding_heads=False)``, there is one head each."""
+    env, buf = collect("coil/StackingBox-v1", 300)
+    column = holding_column(env)
+    assert column == 2 and holding_column(gym.make("Pendulum-v1")) is None
+    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16), SMALL, seed=0, holding_column=column)
+    obs = buf.sample(16, np.random.default_rng(0)).obs
+    agent_in = obs.agent.clone()
+    agent_in[:8, column], agent_in[8:, column] = 0.0, 1.0  # rows 0-7 hold nothing, 8-15 hold a box
+    obs = obs._replace(agent=agent_in)
+    action = torch.zeros(16, 3)
+    with torch.no_grad():
+        x_actor, x_critic = agent.actor.encoder(obs), torch.cat([agent.critic.encoder(obs, action), action], dim=-1)
+        mu, _ = agent.actor.distribution(obs)
+        q1, q2 = agent.critic(obs, action)
+        torch.testing.assert_close(mu[:8], agent.actor.head(x_actor[:8]).chunk(2, -1)[0])
+        torch.testing.assert_close(mu[8:], agent.actor.head_holding(x_actor[8:]).chunk(2, -1)[0])
+        torch.testing.assert_close(q1[:8], agent.critic.q1(x_critic[:8]).squeeze(-1))
+        torch.testing.assert_close(q2[8:], agent.critic.q2_holding(x_critic[8:]).squeeze(-1))
+    agent.critic(obs, action)[0][:8].sum().backward()  # rows that hold nothing: no gradient for the holding twins
+    assert agent.critic.q1_holding[0].weight.grad is None or not agent.critic.q1_holding[0].weight.grad.any()
+    assert agent.critic.q1[0].weight.grad.abs().sum() > 0
+    for plain in (SAC(env.observation_space, env.action_space, SACConfig(), SMALL, seed=0),
+                  SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(hidden=32, heads=2, holding_heads=False), seed=0, holding_column=column)):
+        assert plain.actor.head_holding is None and plain.critic.q1_holding is None
 
 
 def test_the_twin_critics_combine_by_their_mean_in_the_target_and_the_actor_loss():

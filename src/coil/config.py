@@ -52,6 +52,7 @@ class NetConfig:
     attention_layers: int = param(1, "attention blocks of the goal queries over the objects", 1, 8, integer=True)
     mlp_layers: int = param(2, "hidden layers of each head (and of the plain MLPs)", 1, 8, integer=True)
     egocentric: bool = param(True, "also give every object token its x, y relative to the agent's", choices=(True, False))
+    holding_heads: bool = param(True, "the actor and each critic get a head for while the agent holds an object and one for while it does not (envs whose agent has a holding flag)", choices=(True, False))
 
     def __post_init__(self):
         validate(self)

@@ -161,18 +161,34 @@ def squashed_gaussian_log_prob(u: torch.Tensor, mu: torch.Tensor, log_std: torch
     return gaussian - correction
 
 
+def by_holding(obs: Obs, column: int | None, free: nn.Module, holding: nn.Module | None, x: torch.Tensor) -> torch.Tensor:
+    """``free(x)``, or ``holding(x)`` in the rows where the agent's ``column`` (its ``holding`` flag)
+    is on: the heads of the actor and of each critic come in such pairs when the env's agent grabs
+    (``holding_column``). The flag is one input among many of one smooth head, so "reach A" and
+    "carry A to B" blended: the policy moved toward B before it held A, and stopped beside A; as
+    two functions they share no weights (docs/results.md, "Separate heads for holding and not
+    holding")."""
+    if holding is None:
+        return free(x)
+    return torch.where(obs.agent[:, column : column + 1] > 0.5, holding(x), free(x))
+
+
 class Actor(nn.Module):
     """The SAC policy pi(a | s, g): a tanh-squashed Gaussian over actions in [-1, 1], on an encoder
     of its own (the critics' encoding depends on the action: see ``TwinCritic``), trained by the
-    actor's loss."""
+    actor's loss. With a ``holding_column``, a head while the agent holds nothing and one while it
+    holds an object (:func:`by_holding`)."""
 
-    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
+    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig, holding_column: int | None = None):
         super().__init__()
         self.encoder = encoder
+        self.holding_column = holding_column
         self.head = mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
+        self.head_holding = None if holding_column is None else mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
 
     def distribution(self, obs: Obs) -> tuple[torch.Tensor, torch.Tensor]:
-        mu, log_std = self.head(self.encoder(obs)).chunk(2, dim=-1)  # (B, A) each
+        out = by_holding(obs, self.holding_column, self.head, self.head_holding, self.encoder(obs))  # (B, 2A)
+        mu, log_std = out.chunk(2, dim=-1)  # (B, A) each
         return mu, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
     def forward(self, obs: Obs, deterministic: bool = False, generator: torch.Generator | None = None):
@@ -192,17 +208,25 @@ class TwinCritic(nn.Module):
     a box's reach is a relation between the action and the box's offset from the cursor, which the
     attention can compute; with the action in the heads only, the critics' Q barely depended on the
     action where the policy parked beside A, and the simulator oracle grabbed less
-    (docs/results.md, "The action in the critics' attention")."""
+    (docs/results.md, "The action in the critics' attention"). With a ``holding_column``, each
+    head has a twin read while the agent holds an object (:func:`by_holding`)."""
 
-    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig):
+    def __init__(self, encoder: nn.Module, action_dim: int, config: NetConfig, holding_column: int | None = None):
         super().__init__()
         self.encoder = encoder  # built with extra_dim = action_dim
-        self.q1 = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-        self.q2 = mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
+        self.holding_column = holding_column
+        d = encoder.out_dim + action_dim
+        self.q1 = mlp(d, config.hidden, 1, config.mlp_layers)
+        self.q2 = mlp(d, config.hidden, 1, config.mlp_layers)
+        grabs = holding_column is not None
+        self.q1_holding = mlp(d, config.hidden, 1, config.mlp_layers) if grabs else None
+        self.q2_holding = mlp(d, config.hidden, 1, config.mlp_layers) if grabs else None
 
     def forward(self, obs: Obs, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = torch.cat([self.encoder(obs, action), action], dim=-1)  # (B, F + A)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)  # (B,) each
+        q1 = by_holding(obs, self.holding_column, self.q1, self.q1_holding, x)  # (B, 1)
+        q2 = by_holding(obs, self.holding_column, self.q2, self.q2_holding, x)
+        return q1.squeeze(-1), q2.squeeze(-1)  # (B,) each
 
 
 class ForwardModel(nn.Module):

@@ -36,6 +36,13 @@ def observation_dims(observation_space) -> tuple[str, tuple[int, int, int]]:
     raise ValueError(f"coil's SAC takes coil Dict observations or a Box, got {observation_space}")
 
 
+def holding_column(env) -> int | None:
+    """The column of a coil env's agent observation that is 1 while it holds an object (None for
+    other envs): what ``SAC``'s heads split on (``NetConfig.holding_heads``)."""
+    columns = tuple(getattr(env.unwrapped, "agent_observation_columns", ()))
+    return columns.index("holding") if "holding" in columns else None
+
+
 def twin_mean(q1: torch.Tensor, q2: torch.Tensor) -> torch.Tensor:
     """How the twin critics' estimates combine, in the critics' target and in the actor's loss:
     their mean. Clipped double Q (Fujimoto et al. 2018; the SAC of Haarnoja et al.) takes the
@@ -82,7 +89,7 @@ def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entro
 class SAC:
     """The agent: networks, optimisers and the update. ``act`` takes env observations."""
 
-    def __init__(self, observation_space, action_space: spaces.Box, config: SACConfig = SACConfig(), net: NetConfig = NetConfig(), seed: int = 0):
+    def __init__(self, observation_space, action_space: spaces.Box, config: SACConfig = SACConfig(), net: NetConfig = NetConfig(), seed: int = 0, holding_column: int | None = None):
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise ValueError(f"SAC needs a 1-D Box action space, got {action_space}")
         self.config, self.net_config = config, net
@@ -98,8 +105,9 @@ class SAC:
         self.action_scale = torch.as_tensor((high - low) / 2, device=self.device)
         self.action_bias = torch.as_tensor((high + low) / 2, device=self.device)
 
-        self.critic = TwinCritic(make_encoder(self.kind, self.dims, a, net), a, net).to(self.device)  # the action in its attention
-        self.actor = Actor(make_encoder(self.kind, self.dims, 0, net), a, net).to(self.device)  # an encoder of its own
+        split = holding_column if net.holding_heads else None  # the agent column the heads split on (``holding_column(env)``)
+        self.critic = TwinCritic(make_encoder(self.kind, self.dims, a, net), a, net, split).to(self.device)  # the action in its attention
+        self.actor = Actor(make_encoder(self.kind, self.dims, 0, net), a, net, split).to(self.device)  # an encoder of its own
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(config.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -float(a) if config.target_entropy is None else float(config.target_entropy)

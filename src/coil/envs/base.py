@@ -28,6 +28,7 @@ class ObjectEnv(gym.Env):
     layout_columns: tuple[str, ...]  # the columns of reset(options={"layout": {"objects": ...}})
     agent_columns: tuple[str, ...] = ("x", "y")  # those of layout["agent"]: x, y, then maybe more (an angle)
     object_columns: tuple[str, ...]  # the columns of an observation's "objects" rows
+    agent_observation_columns: tuple[str, ...]  # the columns of an observation's "agent" row
 
     def _check_common(self, num_objects, object_scale, render_mode, half: float) -> None:
         """The arguments every env takes; ``half`` is an object's half side at ``object_scale`` 1."""

@@ -137,7 +137,7 @@ class MagneticBlocksEnv(ObjectEnv):
     LABELS = LABELS  # the names of info["labels"], in the paper's order
     arena_half, agent_radius = ARENA_HALF, AGENT_RADIUS
     init_args = ("num_objects", "object_scale", "angle_tolerance", "gap_tolerance", "min_edge_overlap")
-    layout_columns, agent_columns, object_columns = LAYOUT_COLUMNS, ("x", "y", "angle"), OBJECT_COLUMNS
+    layout_columns, agent_columns, object_columns, agent_observation_columns = LAYOUT_COLUMNS, ("x", "y", "angle"), OBJECT_COLUMNS, AGENT_COLUMNS
 
     def __init__(
         self,

@@ -150,7 +150,7 @@ class StackingBoxEnv(ObjectEnv):
     LABELS = LABELS  # the names of info["labels"]
     arena_half, agent_radius = ARENA_HALF, AGENT_RADIUS
     init_args = ("num_objects", "object_scale")
-    layout_columns, object_columns = LAYOUT_COLUMNS, OBJECT_COLUMNS
+    layout_columns, object_columns, agent_observation_columns = LAYOUT_COLUMNS, OBJECT_COLUMNS, AGENT_COLUMNS
 
     def __init__(self, num_objects: int = 4, object_scale: float = 1.0, render_mode: str | None = None):
         self._check_common(num_objects, object_scale, render_mode, BOX_HALF)
