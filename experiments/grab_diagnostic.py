@@ -21,6 +21,10 @@ reports, from its final checkpoint:
   angle between the best directions of the two critic heads alone: how much of the aim is noise,
   and how the actor's and the critic's directions lean toward B (``critic_aim``).
 
+Its records made before 2026-12-24 (every tag but ``holding-heads``) have one head per network,
+coil's default until then (``"holding_heads": false`` in their config.json): the oracle of today's
+networks is ``holding-heads``; ``--set net.holding_heads=false`` trains the older ones.
+
 A hypothesis is a ``--set SECTION.FIELD=VALUE`` of the run's config (``sac.updates_per_step=1``,
 ``net.hidden=128``); ``--env v0`` trains on the point grab of ``coil/StackingBox-v0``. Runs are
 resumable and a finished one is only re-read; each run's record is

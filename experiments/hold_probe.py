@@ -14,8 +14,8 @@ same seeds and steps, is the plain diagnostic (``--tag oracle-15k``). Not a conf
 exact reward is the oracle's definition.
 
 ``--campaign`` asks whether it moves the full task's plateau too, not only the diagnostic's speed:
-it trains the campaign's 3-object oracle (``benchmarks/results/stacking_box_runs/3obj-oracle-sSEED``,
-its config but for the step count and the buffer file) with the same patch, into
+it trains the campaign's 3-object oracle (the campaign before the heads split by holding,
+``benchmarks/results/stacking_box_flat_heads_runs/3obj-oracle-sSEED``: its config but for the step count and the buffer file) with the same patch, into
 ``experiments/results/hold_probe/3obj-sSEED/``; a finished run's 200 fresh episodes are
 ``coil.sweep.fresh_success``'s, as the campaign's report reads them, and its evaluations every 5,000
 steps sit beside the campaign oracle's own. Usage::
@@ -40,7 +40,7 @@ from coil.envs import stacking_box as sb
 from coil.sweep import fresh_success
 from coil.trainer import CHECKPOINT, read_config, read_metrics, train
 
-CAMPAIGN_RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "stacking_box_runs"
+CAMPAIGN_RUNS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "stacking_box_flat_heads_runs"  # the campaign these probes were measured beside
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "hold_probe"
 
 HOLD_PAY = 0.5  # added while A is held: 0.5 + 0.14 against 1.04 on A, about the learned reward's share

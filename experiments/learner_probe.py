@@ -36,6 +36,13 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   critics' precision or the actor's.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
+Every record here was made with one head per network, coil's default until 2026-12-24, so every
+variant trains with ``net.holding_heads=false`` unless ``--set net.holding_heads=true`` (not for
+``grab-aux`` and ``ensemble``, which replace the critics' heads). The heads split by holding, now
+coil's default, were this probe's ``holding-heads`` variant; its records
+(``grab_diagnostic/holding-heads``, ``learner_probe/holding-heads``) are
+``plain --set net.holding_heads=true --tag holding-heads`` (the same parameters).
+
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
 ``--method`` names another; as ``hold_probe.py --campaign`` does, 150,000 steps) into
 ``experiments/results/learner_probe/VARIANT/3obj-METHOD-sSEED``; ``--failures`` then prints
@@ -49,9 +56,10 @@ Usage, one process per seed::
     python experiments/learner_probe.py plain --campaign --set sac.gamma=0.9 --tag gamma-0.9 --seeds 0
     python experiments/learner_probe.py plain --campaign --set net.hidden=128 --tag hidden-128 --seeds 0 --method coil-forward
     python experiments/learner_probe.py wide-critic --campaign --method coil-forward --seeds 0 1 --table --failures
+    python experiments/learner_probe.py plain --set net.holding_heads=true --tag holding-heads --campaign --seeds 0
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
-"Every layer twice as wide".
+"Every layer twice as wide", "Separate heads for holding and not holding".
 """
 
 from __future__ import annotations
@@ -69,21 +77,19 @@ from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
 from coil.buffer import ReplayBuffer, held_object, relabel_goals
-from coil.envs.stacking_box import AGENT_COLUMNS
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
 ENSEMBLE = 10
 WIDE = 128
+FLAT = "net.holding_heads=false"  # one head per network, coil's default until 2026-12-24
 EDGE_FRACTION, EDGE_STEPS = 0.25, 5  # 5 steps: 1 world unit at full speed, where the parks lie
 
 PLAIN_CRITIC_INIT, PLAIN_LOSS_Q, PLAIN_SAMPLE = nets.TwinCritic.__init__, sac.compute_loss_q, ReplayBuffer.sample
-PLAIN_ACTOR_INIT = nets.Actor.__init__
-HOLDING = AGENT_COLUMNS.index("holding")  # the agent column the holding-heads variant splits on
 
 
-def critic_init_with_aux(self, encoder, action_dim, config):
-    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
+def critic_init_with_aux(self, encoder, action_dim, config, holding_column=None):
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)  # flat heads: see FLAT
     self.aux = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)  # logit of "A held after the step"
 
 
@@ -103,8 +109,8 @@ def loss_q_with_aux(ac, batch, reward):
     return loss + AUX_WEIGHT * aux, {**info, "aux": aux.detach()}
 
 
-def critic_init_ensemble(self, encoder, action_dim, config):
-    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
+def critic_init_ensemble(self, encoder, action_dim, config, holding_column=None):
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)  # flat heads: see FLAT
     self.more = torch.nn.ModuleList(nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers) for _ in range(ENSEMBLE - 2))
 
 
@@ -165,41 +171,13 @@ def sample_with_edges(self, batch_size, rng, relabel=0.0, changes=0.0):
     return self._batch(idx, goal)
 
 
-def holding(obs):
-    """(B, 1) bool: the cursor holds a box."""
-    return obs.agent[:, HOLDING : HOLDING + 1] > 0.5
-
-
-def actor_init_holding_heads(self, encoder, action_dim, config):
-    PLAIN_ACTOR_INIT(self, encoder, action_dim, config)
-    self.head_holding = nets.mlp(encoder.out_dim, config.hidden, 2 * action_dim, config.mlp_layers)
-
-
-def actor_distribution_holding_heads(self, obs):
-    x = self.encoder(obs)  # (B, F)
-    mu, log_std = torch.where(holding(obs), self.head_holding(x), self.head(x)).chunk(2, dim=-1)  # (B, A) each
-    return mu, log_std.clamp(nets.LOG_STD_MIN, nets.LOG_STD_MAX)
-
-
-def critic_init_holding_heads(self, encoder, action_dim, config):
-    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
-    self.q1_holding = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-    self.q2_holding = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)
-
-
-def critic_forward_holding_heads(self, obs, action):
-    x = torch.cat([self.encoder(obs, action), action], dim=-1)  # (B, F + A)
-    h = holding(obs)
-    return torch.where(h, self.q1_holding(x), self.q1(x)).squeeze(-1), torch.where(h, self.q2_holding(x), self.q2(x)).squeeze(-1)
-
-
 def make_encoder_wide_with_action(kind, dims, extra_dim, config):
     """``nets.make_encoder``, ``WIDE`` wide for the encoder that reads the action (the critics')."""
     return nets.make_encoder(kind, dims, extra_dim, dataclasses.replace(config, hidden=WIDE) if extra_dim else config)
 
 
-def wide_twin_critic(encoder, action_dim, config):
-    return nets.TwinCritic(encoder, action_dim, dataclasses.replace(config, hidden=WIDE))
+def wide_twin_critic(encoder, action_dim, config, holding_column=None):
+    return nets.TwinCritic(encoder, action_dim, dataclasses.replace(config, hidden=WIDE), holding_column)
 
 
 def patch(variant: str) -> None:
@@ -211,9 +189,6 @@ def patch(variant: str) -> None:
         sac.compute_loss_q = loss_q_ensemble
     elif variant == "wide-critic":
         sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
-    elif variant == "holding-heads":
-        nets.Actor.__init__, nets.Actor.distribution = actor_init_holding_heads, actor_distribution_holding_heads
-        nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_holding_heads, critic_forward_holding_heads
     elif variant == "optimism":
         sac.compute_loss_pi = loss_pi_optimistic
     elif variant == "edge-batches":
@@ -223,7 +198,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "holding-heads", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
@@ -234,6 +209,9 @@ def main() -> None:
     parser.add_argument("--failures", action="store_true", help="with --campaign: then failures.py --fresh on each finished run, under the patch")
     args = parser.parse_args()
     tag = args.tag or args.variant
+    if args.variant in ("grab-aux", "ensemble") and "net.holding_heads=true" in args.overrides:
+        parser.error(f"{args.variant} replaces the critics' heads: it runs on flat heads only")
+    args.overrides = [FLAT, *args.overrides]  # as every record here was made, unless --set net.holding_heads=true
     torch.set_num_threads(1)
     patch(args.variant)
     if args.campaign:

@@ -1,6 +1,6 @@
 """Probe (issue 30): do n-step targets end the oracle's parking beside A?
 
-``park_probe.py`` found, at the oracle's parks (today's SAC, ``stacking_box_runs/3obj-oracle-s0``),
+``park_probe.py`` found, at the oracle's parks (the SAC of the time, ``stacking_box_runs/3obj-oracle-s0``, now ``stacking_box_flat_heads_runs``),
 the critic's Q(s, step in) no higher than Q(s, park) (11.35 against 11.40, median) although its
 own value after the grab, discounted by the steps to it, is higher (12.64). A one-step target
 prices an action by what the *policy* does next, and at a park the policy's next step leads back
@@ -40,7 +40,7 @@ from failures import classify
 
 ROOT = Path(__file__).resolve().parent
 OUT = ROOT / "results" / "nstep_probe"
-CAMPAIGN = ROOT.parent / "benchmarks" / "results" / "stacking_box_runs"
+CAMPAIGN = ROOT.parent / "benchmarks" / "results" / "stacking_box_flat_heads_runs"  # flat heads, as its records were made
 ONE_STEP_SAMPLE = Run.sample  # the trainer's own batches, which the patch keeps for the reward's model
 
 
