@@ -157,7 +157,8 @@ def test_the_heads_split_on_the_agents_holding_flag():
     ``NetConfig(holding_heads=False)``, there is one head each."""
     env, buf = collect("coil/StackingBox-v1", 300)
     column = holding_column(env)
-    assert column == 2 and holding_column(gym.make("Pendulum-v1")) is None
+    # the columns that test_stacking_box / test_magnetic_blocks see turn 1 on a grab; none without a grab
+    assert column == 2 and holding_column(gym.make("coil/MagneticBlocks-v0")) == 7 and holding_column(gym.make("Pendulum-v1")) is None
     agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16), SMALL, seed=0, holding_column=column)
     obs = buf.sample(16, np.random.default_rng(0)).obs
     agent_in = obs.agent.clone()
