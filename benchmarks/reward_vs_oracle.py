@@ -28,7 +28,7 @@ from coil.buffer import ReplayBuffer
 from coil.config import NetConfig, RewardConfig, SACConfig
 from coil.analysis import pilot_play, spearman
 from coil.rewards import make_reward
-from coil.sac import SAC, holding_column
+from coil.sac import SAC
 
 RESULTS = Path(__file__).parent / "results"
 LEARNED = ("coil-forward", "forward-curiosity", "coil-sf", "sid", "rnd")
@@ -50,7 +50,7 @@ def main() -> None:
     config = RewardConfig(normalize=False, sf_gamma=args.sf_gamma)
     train, test = collect(args.train, args.seed, config.counterfactuals), collect(args.test, args.seed + 1, config.counterfactuals)
     env = gym.make("coil/StackingBox-v1", num_objects=3)
-    agent = SAC(env.observation_space, env.action_space, SACConfig(), NetConfig(), seed=args.seed, holding_column=holding_column(env))
+    agent = SAC.for_env(env, SACConfig(), NetConfig(), seed=args.seed)
     held_out = test.all_transitions()
     oracle, stacked = held_out.extras["oracle"].numpy(), held_out.extras["onset"].numpy()
     results = {}

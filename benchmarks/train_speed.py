@@ -123,10 +123,10 @@ def sb3_rates(steps: int, seed: int) -> tuple[float, float]:
 
     from coil.buffer import ReplayBuffer
     from coil.config import BufferConfig, NetConfig
-    from coil.sac import SAC, holding_column
+    from coil.sac import SAC
 
     warmup, env = 500, gym.make("coil/StackingBox-v1", num_objects=4)
-    agent = SAC(env.observation_space, env.action_space, SACConfig(warmup_steps=warmup), NetConfig(), seed=seed, holding_column=holding_column(env))
+    agent = SAC.for_env(env, SACConfig(warmup_steps=warmup), NetConfig(), seed=seed)
     buffer = ReplayBuffer.for_spaces(env.observation_space, env.action_space, BufferConfig(capacity=warmup + steps))
     rng, (obs, _) = np.random.default_rng(seed), env.reset(seed=seed)
     for t in range(warmup + steps):

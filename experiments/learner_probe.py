@@ -88,8 +88,14 @@ EDGE_FRACTION, EDGE_STEPS = 0.25, 5  # 5 steps: 1 world unit at full speed, wher
 PLAIN_CRITIC_INIT, PLAIN_LOSS_Q, PLAIN_SAMPLE = nets.TwinCritic.__init__, sac.compute_loss_q, ReplayBuffer.sample
 
 
+def flat_heads_only(variant: str, holding_column) -> None:
+    if holding_column is not None:
+        raise SystemExit(f"{variant} replaces the critics' heads: it runs on flat heads only (no --set net.holding_heads=true)")
+
+
 def critic_init_with_aux(self, encoder, action_dim, config, holding_column=None):
-    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)  # flat heads: see FLAT
+    flat_heads_only("grab-aux", holding_column)
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
     self.aux = nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers)  # logit of "A held after the step"
 
 
@@ -110,7 +116,8 @@ def loss_q_with_aux(ac, batch, reward):
 
 
 def critic_init_ensemble(self, encoder, action_dim, config, holding_column=None):
-    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)  # flat heads: see FLAT
+    flat_heads_only("ensemble", holding_column)
+    PLAIN_CRITIC_INIT(self, encoder, action_dim, config)
     self.more = torch.nn.ModuleList(nets.mlp(encoder.out_dim + action_dim, config.hidden, 1, config.mlp_layers) for _ in range(ENSEMBLE - 2))
 
 
@@ -209,8 +216,6 @@ def main() -> None:
     parser.add_argument("--failures", action="store_true", help="with --campaign: then failures.py --fresh on each finished run, under the patch")
     args = parser.parse_args()
     tag = args.tag or args.variant
-    if args.variant in ("grab-aux", "ensemble") and "net.holding_heads=true" in args.overrides:
-        parser.error(f"{args.variant} replaces the critics' heads: it runs on flat heads only")
     args.overrides = [FLAT, *args.overrides]  # as every record here was made, unless --set net.holding_heads=true
     torch.set_num_threads(1)
     patch(args.variant)

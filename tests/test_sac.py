@@ -159,7 +159,7 @@ def test_the_heads_split_on_the_agents_holding_flag():
     column = holding_column(env)
     # the columns that test_stacking_box / test_magnetic_blocks see turn 1 on a grab; none without a grab
     assert column == 2 and holding_column(gym.make("coil/MagneticBlocks-v0")) == 7 and holding_column(gym.make("Pendulum-v1")) is None
-    agent = SAC(env.observation_space, env.action_space, SACConfig(batch_size=16), SMALL, seed=0, holding_column=column)
+    agent = SAC.for_env(env, SACConfig(batch_size=16), SMALL, seed=0)  # the trainer's way: the env's column
     obs = buf.sample(16, np.random.default_rng(0)).obs
     agent_in = obs.agent.clone()
     agent_in[:8, column], agent_in[8:, column] = 0.0, 1.0  # rows 0-7 hold nothing, 8-15 hold a box

@@ -89,6 +89,12 @@ def compute_loss_alpha(log_alpha: torch.Tensor, logp: torch.Tensor, target_entro
 class SAC:
     """The agent: networks, optimisers and the update. ``act`` takes env observations."""
 
+    @classmethod
+    def for_env(cls, env, config: SACConfig = SACConfig(), net: NetConfig = NetConfig(), seed: int = 0) -> SAC:
+        """The agent for ``env``'s spaces, its heads split on the env's holding column where it has
+        one (:func:`holding_column`): how coil builds its agents."""
+        return cls(env.observation_space, env.action_space, config, net, seed=seed, holding_column=holding_column(env))
+
     def __init__(self, observation_space, action_space: spaces.Box, config: SACConfig = SACConfig(), net: NetConfig = NetConfig(), seed: int = 0, holding_column: int | None = None):
         if not isinstance(action_space, spaces.Box) or len(action_space.shape) != 1:
             raise ValueError(f"SAC needs a 1-D Box action space, got {action_space}")
@@ -105,7 +111,7 @@ class SAC:
         self.action_scale = torch.as_tensor((high - low) / 2, device=self.device)
         self.action_bias = torch.as_tensor((high + low) / 2, device=self.device)
 
-        split = holding_column if net.holding_heads else None  # the agent column the heads split on (``holding_column(env)``)
+        split = holding_column if net.holding_heads else None  # the agent column the heads split on (``for_env``)
         self.critic = TwinCritic(make_encoder(self.kind, self.dims, a, net), a, net, split).to(self.device)  # the action in its attention
         self.actor = Actor(make_encoder(self.kind, self.dims, 0, net), a, net, split).to(self.device)  # an encoder of its own
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)

@@ -28,7 +28,7 @@ import coil.envs  # noqa: F401  (registers the environments)
 from coil.buffer import ReplayBuffer, object_columns
 from coil.config import RunConfig
 from coil.rewards import make_reward, oracle_table
-from coil.sac import SAC, holding_column
+from coil.sac import SAC
 
 log = logging.getLogger(__name__)
 
@@ -131,7 +131,7 @@ class Run:
         keep_freed_memory()
         self.env = make_env(c.train)
         self.eval_envs = eval_envs(c.train, c.train.eval_episodes)
-        self.agent = SAC(self.env.observation_space, self.env.action_space, c.sac, c.net, seed=c.train.seed, holding_column=holding_column(self.env))
+        self.agent = SAC.for_env(self.env, c.sac, c.net, seed=c.train.seed)
         self.oracle = c.train.method == "oracle"
         extras = None
         if self.oracle:
@@ -342,7 +342,7 @@ def load_agent(run_dir: Path) -> tuple[SAC, RunConfig, int]:
     run_dir = Path(run_dir)
     config = read_config(run_dir)
     env = make_env(config.train)
-    agent = SAC(env.observation_space, env.action_space, config.sac, config.net, seed=config.train.seed, holding_column=holding_column(env))
+    agent = SAC.for_env(env, config.sac, config.net, seed=config.train.seed)
     state = load_checkpoint(run_dir / CHECKPOINT)
     with fitting(f"{run_dir / CHECKPOINT} does not fit the networks of {run_dir / CONFIG}"):
         agent.load_state_dict(state["agent"])
