@@ -12,7 +12,10 @@ For each failure it also says whether the episode ended *stuck*: the cursor move
 world units over its last 20 steps (the deterministic policy at a fixed point, typically pressing
 against a wall or a held box against a wall), or *dithering*: it kept moving but stayed within a
 square of side 0.5 (the deterministic policy in a cycle, typically two states whose mean actions
-point at each other, just off A's footprint). It prints a Markdown table, one row per class, with
+point at each other, just off A's footprint), and whether it ended with *A under a box*: another box
+stacked on A, which the grab then takes instead of A (the topmost box under the cursor), typically
+a third box the cursor grabbed while passing over it on its way to A and dropped onto A at once
+(the stacking rule). It prints a Markdown table, one row per class, with
 the median step of the first grab of A and of the first success where they exist, then each failed
 episode's seed, whether the cursor ended at a wall and its distance from A. With ``--field SEED``
 it prints instead the deterministic policy's motion around A in that episode's first state, the
@@ -75,7 +78,8 @@ def classify(agent, env, seed: int, deterministic: bool = True) -> dict:
     to_a = float(np.abs(obs["objects"][a, :2] - obs["agent"][:2]).max())  # Chebyshev distance cursor-A at the end
     at_wall = bool(np.abs(obs["agent"][:2]).max() > env.unwrapped.arena_half - 0.15)
     failed = kind != "success"
-    return {"seed": seed, "kind": kind, "stuck": stuck and failed, "dithering": dithering and failed, "first_grab": first_grab, "first_success": first_success, "to_a": to_a, "at_wall": at_wall}
+    covered = bool((info["support"] == a).any())  # a box rests on A (held or not): the grab takes the top one
+    return {"seed": seed, "kind": kind, "stuck": stuck and failed, "dithering": dithering and failed, "covered": covered and failed, "first_grab": first_grab, "first_success": first_success, "to_a": to_a, "at_wall": at_wall}
 
 
 ARROWS = "→↗↑↖←↙↓↘"  # by angle, counterclockwise from +x
@@ -133,8 +137,8 @@ def report(run: Path, args: argparse.Namespace) -> None:
     kinds = Counter(r["kind"] for r in results)
     policy = "sampled actions" if args.stochastic else "deterministic policy"
     print(f"{run}: step {step}, {episodes} {'fresh' if args.fresh else 'evaluation'} episodes, {policy}, success {kinds['success'] / episodes:.2f}")
-    print("| outcome | episodes | of which stuck at the end | dithering at the end | median step A first picked up | median step of first success |")
-    print("|---|---|---|---|---|---|")
+    print("| outcome | episodes | of which stuck at the end | dithering at the end | A under a box at the end | median step A first picked up | median step of first success |")
+    print("|---|---|---|---|---|---|---|")
     never = "A never picked up, cursor ends holding"
     order = ("success", f"{never} nothing", f"{never} B", f"{never} a third box", "A picked up, never put on a box", "A picked up, put on another box")
     for kind in order:
@@ -144,11 +148,11 @@ def report(run: Path, args: argparse.Namespace) -> None:
         grabs = [r["first_grab"] for r in rows if r["first_grab"] is not None]
         wins = [r["first_success"] for r in rows if r["first_success"] is not None]
         median = lambda xs: f"{np.median(xs):.0f}" if xs else "-"  # noqa: E731
-        print(f"| {kind} | {len(rows)} | {sum(r['stuck'] for r in rows)} | {sum(r['dithering'] for r in rows)} | {median(grabs)} | {median(wins)} |")
-    print("\nfailed episodes (seed: outcome, at the end: stuck, dithering or moving, cursor at a wall or not, Chebyshev distance cursor-A):")
+        print(f"| {kind} | {len(rows)} | {sum(r['stuck'] for r in rows)} | {sum(r['dithering'] for r in rows)} | {sum(r['covered'] for r in rows)} | {median(grabs)} | {median(wins)} |")
+    print("\nfailed episodes (seed: outcome, at the end: stuck, dithering or moving, A under a box or clear, cursor at a wall or not, Chebyshev distance cursor-A):")
     for r in results:
         if r["kind"] != "success":
-            print(f"  {r['seed']}: {r['kind']}, {'stuck' if r['stuck'] else 'dithering' if r['dithering'] else 'moving'}, {'at a wall' if r['at_wall'] else 'off the walls'}, {r['to_a']:.2f}")
+            print(f"  {r['seed']}: {r['kind']}, {'stuck' if r['stuck'] else 'dithering' if r['dithering'] else 'moving'}, {'A under a box' if r['covered'] else 'A clear'}, {'at a wall' if r['at_wall'] else 'off the walls'}, {r['to_a']:.2f}")
 
 
 if __name__ == "__main__":
