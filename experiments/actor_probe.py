@@ -31,10 +31,16 @@ too narrow for the policy's width, or the entropy term outweighs it).
 step, of its mean action and K proposals from its Gaussian, the one with the highest Q, the
 proposals sampled afresh at every step or the same K standard-normal draws every step (then the
 pick is a deterministic policy, as the mean action is). If that succeeds more often than the
-mean action, the critic knows better than the actor over whole episodes, not only at the parks. Usage (records go to ``experiments/results/actor_probe/``)::
+mean action, the critic knows better than the actor over whole episodes, not only at the parks.
+
+``--burials`` reads the critic where the deterministic policy buries A: holding nothing, it grabs a
+box, and that box lands on A in the same step (the env's stacking rule), after which every grab
+takes the box on top. Q of the policy's action against the same action with the grab off: if the
+critic prefers the grab on, it does not see the burial coming. Usage (records go to ``experiments/results/actor_probe/``)::
 
     python experiments/actor_probe.py RUN_DIR [RUN_DIR ...] [--episodes 200]
-    python experiments/actor_probe.py RUN_DIR [RUN_DIR ...] --rerank 16
+    python experiments/actor_probe.py RUN_DIR [RUN_DIR ...] --rerank 16 [--classes]
+    python experiments/actor_probe.py RUN_DIR [RUN_DIR ...] --burials
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -189,16 +196,53 @@ class Reranked:
         best = candidates[torch.arange(n), q.argmax(dim=1)]  # (n, A)
         return (best * agent.action_scale + agent.action_bias).cpu().numpy()
 
+    def act(self, obs, deterministic: bool = True) -> np.ndarray:
+        return self.act_batch([obs])[0]
 
-def rerank(run_dir: Path, episodes: int, k: int) -> dict:
+
+def rerank(run_dir: Path, episodes: int, k: int, classes: bool = False) -> dict:
     """Fresh-episode success of the mean action and of the critic's pick of it and ``k`` proposals,
-    sampled afresh or fixed (:class:`Reranked`)."""
+    sampled afresh or fixed (:class:`Reranked`); with ``classes``, also how the mean action and the
+    fixed pick fail (``failures.py``'s classes, a box on A marked)."""
     torch.set_num_threads(1)
     agent, config, step = load_agent(run_dir)
     envs = eval_envs(config.train, episodes)
     policies = {"mean": agent, "critic_pick_sampled": Reranked(agent, k), "critic_pick_fixed": Reranked(agent, k, fixed=True)}
     rates = {name: evaluate(policy, envs, episodes, seed=FRESH_SEED)["success_rate"] for name, policy in policies.items()}
+    if classes:  # how the mean action and the fixed pick fail, as failures.py sorts episodes
+        play = make_env(config.train)
+        for name in ("mean", "critic_pick_fixed"):
+            rows = [classify(policies[name], play, FRESH_SEED + i) for i in range(episodes)]
+            rates[f"{name}_classes"] = dict(Counter(r["kind"] + (", A under a box" if r["covered"] else "") for r in rows))
     return {"run": str(run_dir), "step": step, "episodes": episodes, "first_seed": FRESH_SEED, "candidates": k + 1, **rates}
+
+
+def burials(run_dir: Path, episodes: int) -> dict:
+    """At the step where the deterministic policy buries A (holding nothing, it grabs a box and that
+    box lands on A in the same step, rule 5 of the env), the critic's Q of its action against the
+    same action with the grab off: does the critic see the burial coming? First burial per episode."""
+    torch.set_num_threads(1)
+    agent, config, step = load_agent(run_dir)
+    env, rows = make_env(config.train), []
+    for k in range(episodes):
+        obs, info = env.reset(seed=FRESH_SEED + k)
+        a, done = int(obs["goal"][0]), False
+        while not done:
+            action, before, held = agent.act(obs, deterministic=True), info["support"].copy(), int(info.get("held", -1))
+            previous = obs
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            landed = [j for j in range(len(before)) if j != a and info["support"][j] == a and before[j] != a]
+            if landed and held < 0:
+                unit = agent.to_unit_action(torch.as_tensor(action[None], device=agent.device))
+                off = unit.clone()
+                off[0, -1] = -1.0  # the grab off
+                with torch.no_grad():
+                    q_on, q_off = (float(critic_q(agent, agent.obs_to_tensors([previous]), x)[0]) for x in (unit, off))
+                rows.append({"seed": FRESH_SEED + k, "box": landed[0], "is_b": landed[0] == int(previous["goal"][1]), "grab": float(action[-1]), "q_grab": q_on, "q_grab_off": q_off})
+                break
+    return {"run": str(run_dir), "step": step, "episodes": episodes, "first_seed": FRESH_SEED, "burials": len(rows),
+            "critic_prefers_grab_off": sum(r["q_grab_off"] > r["q_grab"] for r in rows), "rows": rows}  # fmt: skip
 
 
 def summary(rows: list[dict]) -> dict:
@@ -230,13 +274,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+")
     parser.add_argument("--episodes", type=int, default=FRESH_EPISODES)
-    parser.add_argument("--rerank", type=int, default=None, metavar="K", help="play the fresh episodes acting by the critic's pick of the mean and K samples")
+    parser.add_argument("--rerank", type=int, default=None, metavar="K", help="play the fresh episodes acting by the critic's pick of the mean and K proposals")
+    parser.add_argument("--burials", action="store_true", help="the critic at the steps where the policy buries A under a box it grabbed")
+    parser.add_argument("--classes", action="store_true", help="with --rerank: also sort the episodes of the mean action and of the fixed pick by how they fail")
     args = parser.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
+    if args.burials:
+        print("| run | episodes that bury A | the critic prefers the same action with the grab off |\n|---|---|---|")
+        for run in args.runs:
+            result = burials(run, args.episodes)
+            (OUT / f"burials-{run.parent.name}-{run.name}.json").write_text(json.dumps(result, indent=1) + "\n")
+            print(f"| {run.name} | {result['burials']} | {result['critic_prefers_grab_off']} |", flush=True)
+        return
     if args.rerank is not None:
         print(f"| run | mean action | critic's pick of {args.rerank + 1}: sampled / fixed proposals |\n|---|---|---|")
         for run in args.runs:
-            result = rerank(run, args.episodes, args.rerank)
+            result = rerank(run, args.episodes, args.rerank, args.classes)
             (OUT / f"rerank-{args.rerank}-{run.parent.name}-{run.name}.json").write_text(json.dumps(result, indent=1) + "\n")
             print(f"| {run.name} | {result['mean']:.3f} | {result['critic_pick_sampled']:.3f} / {result['critic_pick_fixed']:.3f} |", flush=True)
         return
