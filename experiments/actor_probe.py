@@ -36,7 +36,8 @@ mean action, the critic knows better than the actor over whole episodes, not onl
 ``--burials`` reads the critic where the deterministic policy buries A: holding nothing, it grabs a
 box, and that box lands on A in the same step (the env's stacking rule), after which every grab
 takes the box on top. Q of the policy's action against the same action with the grab off: if the
-critic prefers the grab on, it does not see the burial coming. Usage (records go to ``experiments/results/actor_probe/``)::
+critic prefers the grab on, it does not see the burial coming; and V of the buried state against
+V of the state the grab-off step leads to: whether it values the burial's outcome rightly. Usage (records go to ``experiments/results/actor_probe/``)::
 
     python experiments/actor_probe.py RUN_DIR [RUN_DIR ...] [--episodes 200]
     python experiments/actor_probe.py RUN_DIR [RUN_DIR ...] --rerank 16 [--classes]
@@ -59,7 +60,7 @@ from coil.sac import twin_mean
 from coil.sweep import FRESH_EPISODES, FRESH_SEED
 from coil.trainer import eval_envs, evaluate, load_agent, make_env
 from failures import classify
-from park_probe import PARKED, approach_state, step_in_action
+from park_probe import HORIZON, PARKED, approach_state, step_in_action
 
 OUT = Path(__file__).resolve().parent / "results" / "actor_probe"
 GRID = np.linspace(-1.0, 1.0, 21)  # velocity cells in the policy's unit action
@@ -219,30 +220,58 @@ def rerank(run_dir: Path, episodes: int, k: int, classes: bool = False) -> dict:
 
 def burials(run_dir: Path, episodes: int) -> dict:
     """At the step where the deterministic policy buries A (holding nothing, it grabs a box and that
-    box lands on A in the same step, rule 5 of the env), the critic's Q of its action against the
-    same action with the grab off: does the critic see the burial coming? First burial per episode."""
+    box lands on A in the same step, rule 5 of the env; the first burial per episode): the critic's
+    Q of its action against the same action with the grab off, its V (Q of the mean action) of the
+    buried state against that of the state the grab-off step leads to (simulated from a snapshot),
+    and whether the policy then succeeds from each (``HORIZON`` steps)."""
     torch.set_num_threads(1)
     agent, config, step = load_agent(run_dir)
-    env, rows = make_env(config.train), []
+    env, sim, rows = make_env(config.train), make_env(config.train), []
+
+    def value(obs: dict) -> float:
+        with torch.no_grad():
+            obs_t = agent.obs_to_tensors([obs])
+            return float(critic_q(agent, obs_t, agent.actor(obs_t, deterministic=True)[0])[0])
+
+    def succeeds(seed: int, state: dict) -> bool:
+        sim.reset(seed=seed)
+        sim.unwrapped.set_state(state)
+        obs = sim.unwrapped._observation()
+        for _ in range(HORIZON):
+            obs, _, terminated, truncated, info = sim.step(agent.act(obs, deterministic=True))
+            if info["is_success"]:
+                return True
+            if terminated or truncated:
+                return False
+        return False
+
     for k in range(episodes):
-        obs, info = env.reset(seed=FRESH_SEED + k)
+        seed = FRESH_SEED + k
+        obs, info = env.reset(seed=seed)
         a, done = int(obs["goal"][0]), False
         while not done:
             action, before, held = agent.act(obs, deterministic=True), info["support"].copy(), int(info.get("held", -1))
-            previous = obs
+            previous, state = obs, env.unwrapped.get_state()
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
             landed = [j for j in range(len(before)) if j != a and info["support"][j] == a and before[j] != a]
             if landed and held < 0:
-                unit = agent.to_unit_action(torch.as_tensor(action[None], device=agent.device))
-                off = unit.clone()
-                off[0, -1] = -1.0  # the grab off
+                off = action.copy()
+                off[-1] = -1.0  # the grab off
+                units = agent.to_unit_action(torch.as_tensor(np.stack([action, off]), device=agent.device))
                 with torch.no_grad():
-                    q_on, q_off = (float(critic_q(agent, agent.obs_to_tensors([previous]), x)[0]) for x in (unit, off))
-                rows.append({"seed": FRESH_SEED + k, "box": landed[0], "is_b": landed[0] == int(previous["goal"][1]), "grab": float(action[-1]), "q_grab": q_on, "q_grab_off": q_off})
+                    q_on, q_off = critic_q(agent, agent.obs_to_tensors([previous]), units).tolist()
+                sim.reset(seed=seed)
+                sim.unwrapped.set_state(state)
+                obs_off, *_ = sim.step(off)
+                off_state = sim.unwrapped.get_state()
+                rows.append({"seed": seed, "box": landed[0], "is_b": landed[0] == int(previous["goal"][1]), "grab": float(action[-1]), "q_grab": q_on, "q_grab_off": q_off,
+                             "v_buried": value(obs), "v_grab_off": value(obs_off), "succeeds_buried": succeeds(seed, env.unwrapped.get_state()), "succeeds_grab_off": succeeds(seed, off_state)})  # fmt: skip
                 break
     return {"run": str(run_dir), "step": step, "episodes": episodes, "first_seed": FRESH_SEED, "burials": len(rows),
-            "critic_prefers_grab_off": sum(r["q_grab_off"] > r["q_grab"] for r in rows), "rows": rows}  # fmt: skip
+            "critic_prefers_grab_off": sum(r["q_grab_off"] > r["q_grab"] for r in rows), "v_buried_lower": sum(r["v_buried"] < r["v_grab_off"] for r in rows),
+            "v_buried_relative": round(float(np.median([(r["v_buried"] - r["v_grab_off"]) / abs(r["v_grab_off"]) for r in rows])), 3) if rows else None,
+            "succeeds_buried": sum(r["succeeds_buried"] for r in rows), "succeeds_grab_off": sum(r["succeeds_grab_off"] for r in rows), "rows": rows}  # fmt: skip
 
 
 def summary(rows: list[dict]) -> dict:
@@ -280,11 +309,11 @@ def main() -> None:
     args = parser.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
     if args.burials:
-        print("| run | episodes that bury A | the critic prefers the same action with the grab off |\n|---|---|---|")
+        print("| run | episodes that bury A | Q: the grab off preferred | V of the buried state below V after the grab off (median, relative) | the policy succeeds from: buried / grab off |\n|---|---|---|---|---|")
         for run in args.runs:
-            result = burials(run, args.episodes)
-            (OUT / f"burials-{run.parent.name}-{run.name}.json").write_text(json.dumps(result, indent=1) + "\n")
-            print(f"| {run.name} | {result['burials']} | {result['critic_prefers_grab_off']} |", flush=True)
+            r = burials(run, args.episodes)
+            (OUT / f"burials-{run.parent.name}-{run.name}.json").write_text(json.dumps(r, indent=1) + "\n")
+            print(f"| {run.name} | {r['burials']} | {r['critic_prefers_grab_off']} | {r['v_buried_lower']} ({r['v_buried_relative']}) | {r['succeeds_buried']} / {r['succeeds_grab_off']} |", flush=True)
         return
     if args.rerank is not None:
         print(f"| run | mean action | critic's pick of {args.rerank + 1}: sampled / fixed proposals |\n|---|---|---|")

@@ -34,6 +34,16 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
 - ``wide-critic``: the critics (their encoder and heads) ``WIDE`` wide, the actor and any reward
   model as configured (``net.hidden``), to tell whether a lift of ``--set net.hidden=128`` is the
   critics' precision or the actor's.
+- ``action-in-objects``: the critics' encoder gives the action to every object's token, not only
+  to the agent's (the actor and the reward's models as they are). ``actor_probe.py`` found the
+  critic pricing the grab's one-step consequences wrongly, though it values the states they lead
+  to well: at 114 of 132 burials of A (a grabbed box dropped onto A within the step) the critic's
+  V of the buried state is below that of the same step with the grab off, by a median 22-61% per
+  run, and still its Q ranks the burying grab first at 90. Whether a box is grabbed and where the
+  move carries it is a relation between the action and that box's offset from the cursor, and
+  whether a step brings A into reach one between the action and A's offset; with the action in
+  the agent's token only, the queries A and B must combine it with the other tokens through one
+  attention; here each token can compute its own relation to the action.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 Every record here was made with one head per network, coil's default until 2026-12-24, so every
@@ -57,6 +67,7 @@ Usage, one process per seed::
     python experiments/learner_probe.py plain --campaign --set net.hidden=128 --tag hidden-128 --seeds 0 --method coil-forward
     python experiments/learner_probe.py wide-critic --campaign --method coil-forward --seeds 0 1 --table --failures
     python experiments/learner_probe.py plain --set net.holding_heads=true --tag holding-heads --campaign --seeds 0
+    python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
 "Every layer twice as wide", "Separate heads for holding and not holding".
@@ -187,6 +198,26 @@ def wide_twin_critic(encoder, action_dim, config, holding_column=None):
     return nets.TwinCritic(encoder, action_dim, dataclasses.replace(config, hidden=WIDE), holding_column)
 
 
+class ActionInObjectsEncoder(nets.SetEncoder):
+    """``nets.SetEncoder`` whose extra input (the action) joins every object's token as well as the
+    agent's, for the critics: see ``action-in-objects``."""
+
+    def __init__(self, object_dim, agent_dim, extra_dim, config):
+        super().__init__(object_dim + extra_dim, agent_dim, extra_dim, config)
+
+    def forward(self, obs, extra=None):
+        objects = torch.cat([obs.objects, extra[:, None].expand(-1, obs.objects.shape[1], -1)], dim=-1)  # (B, N, D + A)
+        return super().forward(type(obs)(objects, obs.agent, obs.goal), extra)
+
+
+def make_encoder_action_in_objects(kind, dims, extra_dim, config):
+    """``nets.make_encoder`` for SAC: the critics' set encoder puts the action in every token."""
+    if kind == "set" and extra_dim:
+        n, d, da = dims
+        return ActionInObjectsEncoder(d, da, extra_dim, config)
+    return nets.make_encoder(kind, dims, extra_dim, config)
+
+
 def patch(variant: str) -> None:
     if variant == "grab-aux":
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_with_aux, critic_forward_keeping_features
@@ -194,6 +225,8 @@ def patch(variant: str) -> None:
     elif variant == "ensemble":
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_ensemble, critic_forward_ensemble
         sac.compute_loss_q = loss_q_ensemble
+    elif variant == "action-in-objects":
+        sac.make_encoder = make_encoder_action_in_objects
     elif variant == "wide-critic":
         sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
     elif variant == "optimism":
@@ -205,7 +238,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
