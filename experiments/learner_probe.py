@@ -56,8 +56,8 @@ coil's default, were this probe's ``holding-heads`` variant; its records
 ``--campaign`` trains a variant on a 3-object run's config of the campaign (the oracle's unless
 ``--method`` names another; as ``hold_probe.py --campaign`` does, 150,000 steps) into
 ``experiments/results/learner_probe/VARIANT/3obj-METHOD-sSEED``; ``--failures`` then prints
-``failures.py --fresh`` of each finished run, under the variant's patch (which its checkpoint
-needs).
+``failures.py --fresh`` of each finished run, and ``--burials`` runs ``actor_probe.py --burials``
+on it, under the variant's patch (which its checkpoint needs).
 Usage, one process per seed::
 
     python experiments/learner_probe.py grab-aux --seeds 0 [--steps 15000]
@@ -68,26 +68,32 @@ Usage, one process per seed::
     python experiments/learner_probe.py wide-critic --campaign --method coil-forward --seeds 0 1 --table --failures
     python experiments/learner_probe.py plain --set net.holding_heads=true --tag holding-heads --campaign --seeds 0
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2
+    python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2 4 --table --failures --burials
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
-"Every layer twice as wide", "Separate heads for holding and not holding".
+"Every layer twice as wide", "Separate heads for holding and not holding", "The action in every
+object's token".
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+from actor_probe import OUT as BURIALS_OUT
+from actor_probe import burials
 from failures import report
 from grab_diagnostic import OUT, diagnosed_run, run_config, table
 from hold_probe import HELD, campaign_run, campaign_table
 
 from coil import nets, sac
 from coil.buffer import ReplayBuffer, held_object, relabel_goals
+from coil.sweep import FRESH_EPISODES
 
 CAMPAIGN_OUT = Path(__file__).resolve().parent / "results" / "learner_probe"
 AUX_WEIGHT = 1.0
@@ -247,6 +253,7 @@ def main() -> None:
     parser.add_argument("--tag", default=None, help="the record's folder; default: the variant")
     parser.add_argument("--table", action="store_true", help="only print the table of the finished runs")
     parser.add_argument("--failures", action="store_true", help="with --campaign: then failures.py --fresh on each finished run, under the patch")
+    parser.add_argument("--burials", action="store_true", help="with --campaign: then actor_probe.py --burials on each finished run, under the patch")
     args = parser.parse_args()
     tag = args.tag or args.variant
     args.overrides = [FLAT, *args.overrides]  # as every record here was made, unless --set net.holding_heads=true
@@ -260,6 +267,10 @@ def main() -> None:
         for seed in args.seeds if args.failures else []:
             print()
             report(run_dir(seed), argparse.Namespace(episodes=None, object_scale=None, stochastic=False, fresh=True, field=None))
+        for seed in args.seeds if args.burials else []:
+            r = burials(run_dir(seed), FRESH_EPISODES)
+            (BURIALS_OUT / f"burials-{tag}-{run_dir(seed).name}.json").write_text(json.dumps(r, indent=1) + "\n")
+            print(f"{run_dir(seed).name}: {r['burials']} burials, the grab off preferred at {r['critic_prefers_grab_off']}, V buried the lower at {r['v_buried_lower']} ({r['v_buried_relative']}), success from buried / grab off {r['succeeds_buried']} / {r['succeeds_grab_off']}")
         return
     if not args.table:
         for seed in args.seeds:
