@@ -60,7 +60,7 @@ from coil.sac import twin_mean
 from coil.sweep import FRESH_EPISODES, FRESH_SEED
 from coil.trainer import eval_envs, evaluate, load_agent, make_env
 from failures import classify
-from park_probe import HORIZON, PARKED, approach_state, step_in_action
+from park_probe import PARKED, approach_state, rollout, step_in_action
 
 OUT = Path(__file__).resolve().parent / "results" / "actor_probe"
 GRID = np.linspace(-1.0, 1.0, 21)  # velocity cells in the policy's unit action
@@ -84,10 +84,15 @@ def landscape(agent, obs_t, grab: float) -> tuple[float, np.ndarray]:
     return float(q.max()), cells[int(q.argmax())]
 
 
+def pre_tanh(unit_action: np.ndarray) -> np.ndarray:
+    """The pre-tanh value of a unit action, its components kept off +-1."""
+    return np.arctanh(np.clip(unit_action, -0.995, 0.995))
+
+
 def q_ascent(agent, obs_t, start: np.ndarray) -> tuple[float, np.ndarray]:
     """Adam ascent on Q(s, tanh z) from the unit action ``start`` (velocity and grab): the peak it
     reaches and its action."""
-    z = torch.tensor(np.arctanh(np.clip(start, -0.995, 0.995)), device=agent.device, requires_grad=True)
+    z = torch.tensor(pre_tanh(start), device=agent.device, requires_grad=True)
     opt = torch.optim.Adam([z], lr=LR)
     for _ in range(STEPS):
         opt.zero_grad()
@@ -136,17 +141,17 @@ def probe_state(agent, obs: dict) -> dict:
     a = int(obs["goal"][0])
     obs_t = agent.obs_to_tensors([obs])
     to_a, to_b = (obs["objects"][i, :2] - obs["agent"][:2] for i in obs["goal"])
+    mean_and_in = agent.to_unit_action(torch.as_tensor(step_in_action(obs, a), device=agent.device))[None]
     with torch.no_grad():
         mu, log_std = (x[0].cpu().numpy() for x in agent.actor.distribution(obs_t))
-    mean = np.tanh(mu)
-    step_in = agent.to_unit_action(torch.as_tensor(step_in_action(obs, a))).cpu().numpy().astype(np.float32)
-    with torch.no_grad():
-        q_mean, q_in = (float(critic_q(agent, obs_t, torch.as_tensor(x[None], device=agent.device))[0]) for x in (mean, step_in))
+        mean_and_in = torch.cat([torch.tanh(torch.as_tensor(mu, device=agent.device))[None], mean_and_in])  # (2, A)
+        q_mean, q_in = critic_q(agent, obs_t, mean_and_in).tolist()
+    mean, step_in = mean_and_in.cpu().numpy()
     q_grid, best = landscape(agent, obs_t, 1.0)
     q_peak, peak = q_ascent(agent, obs_t, mean)
     eps = torch.randn((SAMPLES, len(mu)), generator=torch.Generator().manual_seed(0)).to(agent.device)
     loss_actor, loss_from_actor, mean_after = actor_loss_optimum(agent, obs_t, mu, log_std, eps)
-    _, loss_from_in, _ = actor_loss_optimum(agent, obs_t, np.arctanh(np.clip(step_in, -0.995, 0.995)), log_std, eps)
+    _, loss_from_in, _ = actor_loss_optimum(agent, obs_t, pre_tanh(step_in), log_std, eps)
     return {
         "mean_action": mean.round(3).tolist(), "sigma": np.exp(log_std).round(3).tolist(), "mean_steps_in": steps_in(mean, to_a),
         "q_mean": q_mean, "q_step_in": q_in, "q_grid_best": q_grid, "grid_best": best.round(3).tolist(),
@@ -223,7 +228,7 @@ def burials(run_dir: Path, episodes: int) -> dict:
     box lands on A in the same step, rule 5 of the env; the first burial per episode): the critic's
     Q of its action against the same action with the grab off, its V (Q of the mean action) of the
     buried state against that of the state the grab-off step leads to (simulated from a snapshot),
-    and whether the policy then succeeds from each (``HORIZON`` steps)."""
+    and whether the policy then succeeds from each (``park_probe.rollout``). Written to ``OUT``."""
     torch.set_num_threads(1)
     agent, config, step = load_agent(run_dir)
     env, sim, rows = make_env(config.train), make_env(config.train), []
@@ -233,17 +238,7 @@ def burials(run_dir: Path, episodes: int) -> dict:
             obs_t = agent.obs_to_tensors([obs])
             return float(critic_q(agent, obs_t, agent.actor(obs_t, deterministic=True)[0])[0])
 
-    def succeeds(seed: int, state: dict) -> bool:
-        sim.reset(seed=seed)
-        sim.unwrapped.set_state(state)
-        obs = sim.unwrapped._observation()
-        for _ in range(HORIZON):
-            obs, _, terminated, truncated, info = sim.step(agent.act(obs, deterministic=True))
-            if info["is_success"]:
-                return True
-            if terminated or truncated:
-                return False
-        return False
+    succeeds = lambda seed, state: rollout(agent, sim, state, seed, "policy")[0]  # noqa: E731
 
     for k in range(episodes):
         seed = FRESH_SEED + k
@@ -268,10 +263,20 @@ def burials(run_dir: Path, episodes: int) -> dict:
                 rows.append({"seed": seed, "box": landed[0], "is_b": landed[0] == int(previous["goal"][1]), "grab": float(action[-1]), "q_grab": q_on, "q_grab_off": q_off,
                              "v_buried": value(obs), "v_grab_off": value(obs_off), "succeeds_buried": succeeds(seed, env.unwrapped.get_state()), "succeeds_grab_off": succeeds(seed, off_state)})  # fmt: skip
                 break
-    return {"run": str(run_dir), "step": step, "episodes": episodes, "first_seed": FRESH_SEED, "burials": len(rows),
+    record = {"run": str(run_dir), "step": step, "episodes": episodes, "first_seed": FRESH_SEED, "burials": len(rows),
             "critic_prefers_grab_off": sum(r["q_grab_off"] > r["q_grab"] for r in rows), "v_buried_lower": sum(r["v_buried"] < r["v_grab_off"] for r in rows),
             "v_buried_relative": round(float(np.median([(r["v_buried"] - r["v_grab_off"]) / abs(r["v_grab_off"]) for r in rows])), 3) if rows else None,
             "succeeds_buried": sum(r["succeeds_buried"] for r in rows), "succeeds_grab_off": sum(r["succeeds_grab_off"] for r in rows), "rows": rows}  # fmt: skip
+    (OUT / f"burials-{run_dir.parent.name}-{run_dir.name}.json").write_text(json.dumps(record, indent=1) + "\n")
+    return record
+
+
+BURIALS_HEADER = "| run | episodes that bury A | Q: the grab off preferred | V of the buried state below V after the grab off (median, relative) | the policy succeeds from: buried / grab off |\n|---|---|---|---|---|"
+
+
+def burials_row(run_dir: Path, r: dict) -> str:
+    """:func:`burials`' record as a row under ``BURIALS_HEADER``."""
+    return f"| {run_dir.name} | {r['burials']} | {r['critic_prefers_grab_off']} | {r['v_buried_lower']} ({r['v_buried_relative']}) | {r['succeeds_buried']} / {r['succeeds_grab_off']} |"
 
 
 def summary(rows: list[dict]) -> dict:
@@ -309,11 +314,9 @@ def main() -> None:
     args = parser.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
     if args.burials:
-        print("| run | episodes that bury A | Q: the grab off preferred | V of the buried state below V after the grab off (median, relative) | the policy succeeds from: buried / grab off |\n|---|---|---|---|---|")
+        print(BURIALS_HEADER)
         for run in args.runs:
-            r = burials(run, args.episodes)
-            (OUT / f"burials-{run.parent.name}-{run.name}.json").write_text(json.dumps(r, indent=1) + "\n")
-            print(f"| {run.name} | {r['burials']} | {r['critic_prefers_grab_off']} | {r['v_buried_lower']} ({r['v_buried_relative']}) | {r['succeeds_buried']} / {r['succeeds_grab_off']} |", flush=True)
+            print(burials_row(run, burials(run, args.episodes)), flush=True)
         return
     if args.rerank is not None:
         print(f"| run | mean action | critic's pick of {args.rerank + 1}: sampled / fixed proposals |\n|---|---|---|")

@@ -79,14 +79,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-from actor_probe import OUT as BURIALS_OUT
-from actor_probe import burials
+from actor_probe import BURIALS_HEADER, burials, burials_row
 from failures import report
 from grab_diagnostic import OUT, diagnosed_run, run_config, table
 from hold_probe import HELD, campaign_run, campaign_table
@@ -267,10 +265,10 @@ def main() -> None:
         for seed in args.seeds if args.failures else []:
             print()
             report(run_dir(seed), argparse.Namespace(episodes=None, object_scale=None, stochastic=False, fresh=True, field=None))
+        if args.burials:
+            print(f"\n{BURIALS_HEADER}")
         for seed in args.seeds if args.burials else []:
-            r = burials(run_dir(seed), FRESH_EPISODES)
-            (BURIALS_OUT / f"burials-{tag}-{run_dir(seed).name}.json").write_text(json.dumps(r, indent=1) + "\n")
-            print(f"{run_dir(seed).name}: {r['burials']} burials, the grab off preferred at {r['critic_prefers_grab_off']}, V buried the lower at {r['v_buried_lower']} ({r['v_buried_relative']}), success from buried / grab off {r['succeeds_buried']} / {r['succeeds_grab_off']}")
+            print(burials_row(run_dir(seed), burials(run_dir(seed), FRESH_EPISODES)), flush=True)
         return
     if not args.table:
         for seed in args.seeds:
