@@ -44,6 +44,12 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   whether a step brings A into reach one between the action and A's offset; with the action in
   the agent's token only, the queries A and B must combine it with the other tokens through one
   attention; here each token can compute its own relation to the action.
+- ``self-attention``: the critics' encoder runs one self-attention block over all its tokens (A, B,
+  the other objects, the agent with the action) before the goal queries. ``action-in-objects``
+  fixed COIL-Forward's parks but neither method's burials, and cost the oracle: whether a grab
+  drops the grabbed box on A relates the action, that box and A, three tokens, which the goal
+  queries' single attention over the others cannot combine, while after one round of
+  self-attention the grabbed box's token can hold the action and A's offset together.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 Every record here was made with one head per network, coil's default until 2026-12-24, so every
@@ -69,6 +75,7 @@ Usage, one process per seed::
     python experiments/learner_probe.py plain --set net.holding_heads=true --tag holding-heads --campaign --seeds 0
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2 4 --table --failures --burials
+    python experiments/learner_probe.py self-attention --set net.holding_heads=true --campaign --seeds 0
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
 "Every layer twice as wide", "Separate heads for holding and not holding", "The action in every
@@ -214,11 +221,38 @@ class ActionInObjectsEncoder(nets.SetEncoder):
         return super().forward(type(obs)(objects, obs.agent, obs.goal), extra)
 
 
+class SelfAttentionEncoder(nets.SetEncoder):
+    """``nets.SetEncoder`` with one self-attention block over all its tokens before the goal
+    queries, for the critics: see ``self-attention``. Every token queries every token (the others'
+    and the agent's queries, keys and values under shared maps; A's and B's keys and values under
+    maps of their own, as in the goal queries), so the output stays invariant to the order of the
+    other objects."""
+
+    def __init__(self, object_dim, agent_dim, extra_dim, config):
+        super().__init__(object_dim, agent_dim, extra_dim, config)
+        self.mix = nets.AttentionBlock(config.hidden, config.heads)
+        self.mix_goal_kv = torch.nn.Linear(config.hidden, 4 * config.hidden)
+
+    def tokens(self, obs, extra=None):
+        goal_tokens, shared = super().tokens(obs, extra)  # (B, 2, H), (B, N - 1, H)
+        kv = torch.cat([nets.own_keys_values(goal_tokens, self.mix_goal_kv), self.mix.kv(shared)], dim=1)  # (B, N + 1, 2H)
+        mixed = self.mix(torch.cat([goal_tokens, shared], dim=1), kv)  # (B, N + 1, H)
+        return mixed[:, :2], mixed[:, 2:]
+
+
 def make_encoder_action_in_objects(kind, dims, extra_dim, config):
     """``nets.make_encoder`` for SAC: the critics' set encoder puts the action in every token."""
     if kind == "set" and extra_dim:
         n, d, da = dims
         return ActionInObjectsEncoder(d, da, extra_dim, config)
+    return nets.make_encoder(kind, dims, extra_dim, config)
+
+
+def make_encoder_self_attention(kind, dims, extra_dim, config):
+    """``nets.make_encoder`` for SAC: the critics' set encoder mixes its tokens first."""
+    if kind == "set" and extra_dim:
+        n, d, da = dims
+        return SelfAttentionEncoder(d, da, extra_dim, config)
     return nets.make_encoder(kind, dims, extra_dim, config)
 
 
@@ -231,6 +265,8 @@ def patch(variant: str) -> None:
         sac.compute_loss_q = loss_q_ensemble
     elif variant == "action-in-objects":
         sac.make_encoder = make_encoder_action_in_objects
+    elif variant == "self-attention":
+        sac.make_encoder = make_encoder_self_attention
     elif variant == "wide-critic":
         sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
     elif variant == "optimism":
@@ -242,7 +278,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "self-attention", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")

@@ -83,6 +83,13 @@ class AttentionBlock(nn.Module):
         return self.norm2(x + self.ff(x))
 
 
+def own_keys_values(goal_tokens: torch.Tensor, goal_kv: nn.Linear) -> torch.Tensor:
+    """A's and B's keys and values, each from its own map: rows 0-2H of ``goal_kv``'s weight on A,
+    the rest on B: (B, 2, H) -> (B, 2, 2H)."""
+    h = goal_tokens.shape[-1]
+    return torch.einsum("bkh,koh->bko", goal_tokens, goal_kv.weight.view(2, 2 * h, h)) + goal_kv.bias.view(2, 2 * h)
+
+
 class SetEncoder(nn.Module):
     """Figure 2's encoder: o_A and o_B (with role embeddings) query every object and the agent.
 
@@ -109,7 +116,9 @@ class SetEncoder(nn.Module):
         self.goal_kv = nn.ModuleList(nn.Linear(h, 4 * h) for _ in self.blocks)  # per block: A's key and value map, then B's
         self.out_dim = 2 * h
 
-    def forward(self, obs: Obs, extra: torch.Tensor | None = None) -> torch.Tensor:
+    def tokens(self, obs: Obs, extra: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The embedded tokens: A's and B's (B, 2, H), then the other objects' and the agent's last
+        (B, N - 1, H)."""
         objects, agent, goal = obs
         n, h = objects.shape[1], self.role.shape[1]
         if self.egocentric:
@@ -122,12 +131,13 @@ class SetEncoder(nn.Module):
         tokens = self.embed_object(objects) + torch.cat([self.role[:2], self.role[2:].expand(n - 2, h)])  # (B, N, H)
         agent_in = agent if extra is None else torch.cat([agent, extra], dim=-1)  # (B, Da + E)
         agent_token = self.embed_agent(agent_in).unsqueeze(1)  # (B, 1, H)
-        goal_tokens, shared = tokens[:, :2], torch.cat([tokens[:, 2:], agent_token], dim=1)  # (B, 2, H), (B, N - 1, H)
+        return tokens[:, :2], torch.cat([tokens[:, 2:], agent_token], dim=1)  # (B, 2, H), (B, N - 1, H)
+
+    def forward(self, obs: Obs, extra: torch.Tensor | None = None) -> torch.Tensor:
+        goal_tokens, shared = self.tokens(obs, extra)
         query = goal_tokens
         for block, goal_kv in zip(self.blocks, self.goal_kv):
-            # (B, 2, 2H): A's map (rows 0-2H of the weight) on A, B's on B
-            own = torch.einsum("bkh,koh->bko", goal_tokens, goal_kv.weight.view(2, 2 * h, h)) + goal_kv.bias.view(2, 2 * h)
-            query = block(query, torch.cat([own, block.kv(shared)], dim=1))  # (B, 2, H)
+            query = block(query, torch.cat([own_keys_values(goal_tokens, goal_kv), block.kv(shared)], dim=1))  # (B, 2, H)
         return query.flatten(1)  # (B, 2H)
 
 
