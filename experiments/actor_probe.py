@@ -141,10 +141,10 @@ def probe_state(agent, obs: dict) -> dict:
     a = int(obs["goal"][0])
     obs_t = agent.obs_to_tensors([obs])
     to_a, to_b = (obs["objects"][i, :2] - obs["agent"][:2] for i in obs["goal"])
-    mean_and_in = agent.to_unit_action(torch.as_tensor(step_in_action(obs, a), device=agent.device))[None]
+    step_in = agent.to_unit_action(torch.as_tensor(step_in_action(obs, a), device=agent.device))  # (A,)
     with torch.no_grad():
         mu, log_std = (x[0].cpu().numpy() for x in agent.actor.distribution(obs_t))
-        mean_and_in = torch.cat([torch.tanh(torch.as_tensor(mu, device=agent.device))[None], mean_and_in])  # (2, A)
+        mean_and_in = torch.stack([torch.tanh(torch.as_tensor(mu, device=agent.device)), step_in])  # (2, A)
         q_mean, q_in = critic_q(agent, obs_t, mean_and_in).tolist()
     mean, step_in = mean_and_in.cpu().numpy()
     q_grid, best = landscape(agent, obs_t, 1.0)

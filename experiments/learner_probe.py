@@ -79,7 +79,7 @@ Usage, one process per seed::
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
 "Every layer twice as wide", "Separate heads for holding and not holding", "The action in every
-object's token".
+object's token", "One round of self-attention in the critics".
 """
 
 from __future__ import annotations
@@ -240,20 +240,17 @@ class SelfAttentionEncoder(nets.SetEncoder):
         return mixed[:, :2], mixed[:, 2:]
 
 
-def make_encoder_action_in_objects(kind, dims, extra_dim, config):
-    """``nets.make_encoder`` for SAC: the critics' set encoder puts the action in every token."""
-    if kind == "set" and extra_dim:
-        n, d, da = dims
-        return ActionInObjectsEncoder(d, da, extra_dim, config)
-    return nets.make_encoder(kind, dims, extra_dim, config)
+def critics_set_encoder(encoder_class):
+    """``nets.make_encoder`` for SAC with ``encoder_class`` as the critics' set encoder (the one that
+    reads the action); the actor's and the plain encoders as they are."""
 
+    def make_encoder(kind, dims, extra_dim, config):
+        if kind == "set" and extra_dim:
+            n, d, da = dims
+            return encoder_class(d, da, extra_dim, config)
+        return nets.make_encoder(kind, dims, extra_dim, config)
 
-def make_encoder_self_attention(kind, dims, extra_dim, config):
-    """``nets.make_encoder`` for SAC: the critics' set encoder mixes its tokens first."""
-    if kind == "set" and extra_dim:
-        n, d, da = dims
-        return SelfAttentionEncoder(d, da, extra_dim, config)
-    return nets.make_encoder(kind, dims, extra_dim, config)
+    return make_encoder
 
 
 def patch(variant: str) -> None:
@@ -264,9 +261,9 @@ def patch(variant: str) -> None:
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_ensemble, critic_forward_ensemble
         sac.compute_loss_q = loss_q_ensemble
     elif variant == "action-in-objects":
-        sac.make_encoder = make_encoder_action_in_objects
+        sac.make_encoder = critics_set_encoder(ActionInObjectsEncoder)
     elif variant == "self-attention":
-        sac.make_encoder = make_encoder_self_attention
+        sac.make_encoder = critics_set_encoder(SelfAttentionEncoder)
     elif variant == "wide-critic":
         sac.make_encoder, sac.TwinCritic = make_encoder_wide_with_action, wide_twin_critic
     elif variant == "optimism":
