@@ -23,10 +23,13 @@ cursor (holding nothing) put at each point of a grid centred on A: one arrow per
 the policy barely moves, ``[`` marking the left edge of A's footprint, so the point the policy
 homes in on can be read against the footprint where a grab works. ``--fresh`` plays instead the
 campaign report's episodes from seeds training never used (``coil.sweep.FRESH_SEED`` on, 200 of
-them unless ``--episodes``). Usage::
+them unless ``--episodes``). ``--replay`` reads instead the run's replay buffer (``buffer.pt``,
+written with ``save_buffer``): how often it holds the goal's A under a box, and how many of its
+transitions bury A or free it, the data the critics learn the burying grab's value from. Usage::
 
     python experiments/failures.py RUN_DIR [RUN_DIR ...] [--episodes 50] [--object-scale S] [--stochastic] [--fresh]
     python experiments/failures.py RUN_DIR --field 10019
+    python experiments/failures.py RUN_DIR [RUN_DIR ...] --replay
 """
 
 from __future__ import annotations
@@ -38,8 +41,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from coil.envs.stacking_box import OBJECT_COLUMNS
 from coil.sweep import FRESH_EPISODES, FRESH_SEED
-from coil.trainer import EVAL_SEED, load_agent, make_env
+from coil.trainer import BUFFER, EVAL_SEED, load_agent, make_env
 
 STUCK_STEPS, STUCK_DISTANCE, DITHER_EXTENT = 20, 0.05, 0.5
 
@@ -106,6 +110,27 @@ def motion_field(agent, env, seed: int, extent: float = 1.2, spacing: float = 0.
     return "\n".join(lines)
 
 
+def under_a_box(objects: np.ndarray) -> np.ndarray:
+    """(n, N) bool from Stacking Box object rows (n, N, D): another box is stacked on box i (a
+    stacked box takes the x, y of its support and sits a whole level higher). A held box over i,
+    which the env's ``info["support"]`` also names, is not counted: it is not resting there. Checked
+    against ``info["support"]`` on random-action episodes: equal at every step without a held box."""
+    x, z = OBJECT_COLUMNS.index("x"), OBJECT_COLUMNS.index("z")
+    same_xy = np.abs(objects[:, :, None, x : x + 2] - objects[:, None, :, x : x + 2]).max(-1) < 1e-4
+    above = objects[:, None, :, z] > objects[:, :, None, z] + 0.5
+    return (same_xy & above).any(-1)
+
+
+def replay_burials(run: Path) -> str:
+    """One Markdown table row: how the run's saved replay buffer holds the goal's A under a box."""
+    saved = torch.load(run / BUFFER, map_location="cpu", weights_only=True)
+    arrays = saved["arrays"]
+    rows = np.arange(int(saved["size"]))
+    a = arrays["goal"].numpy()[:, 0].astype(np.int64)
+    before, after = under_a_box(arrays["objects"].numpy())[rows, a], under_a_box(arrays["next_objects"].numpy())[rows, a]
+    return f"| {run} | {len(rows)} | {before.mean():.3f} | {(~before & after).sum()} | {(before & ~after).sum()} |"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+", metavar="run", help="one or more run directories, each reported in turn")
@@ -114,8 +139,18 @@ def main() -> None:
     parser.add_argument("--stochastic", action="store_true", help="sample the policy's actions instead of taking its mean")
     parser.add_argument("--fresh", action="store_true", help=f"the report's {FRESH_EPISODES} episodes from seeds training never used (from {FRESH_SEED})")
     parser.add_argument("--field", type=int, default=None, metavar="SEED", help="print the policy's motion around A in this episode's first state instead")
+    parser.add_argument("--replay", action="store_true", help=f"count A's burials in each run's replay ({BUFFER}) instead")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.replay:
+        missing = [str(run) for run in args.runs if not (run / BUFFER).exists()]
+        if missing:
+            raise SystemExit(f"no {BUFFER} in {', '.join(missing)}: --replay reads runs trained with save_buffer")
+        print("| run | transitions | steps with A under a box | transitions that bury A | that free A |")
+        print("|---|---:|---:|---:|---:|")
+        for run in args.runs:
+            print(replay_burials(run))
+        return
     for k, run in enumerate(args.runs):
         if k:
             print()
