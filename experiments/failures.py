@@ -43,7 +43,7 @@ import torch
 
 from coil.envs.stacking_box import OBJECT_COLUMNS
 from coil.sweep import FRESH_EPISODES, FRESH_SEED
-from coil.trainer import BUFFER, EVAL_SEED, load_agent, make_env
+from coil.trainer import BUFFER, EVAL_SEED, _load_buffer, load_agent, make_env
 
 STUCK_STEPS, STUCK_DISTANCE, DITHER_EXTENT = 20, 0.05, 0.5
 
@@ -121,9 +121,8 @@ def under_a_box(objects: np.ndarray) -> np.ndarray:
     return (same_xy & above).any(-1)
 
 
-def replay_burials(run: Path) -> str:
-    """One Markdown table row: how the run's saved replay buffer holds the goal's A under a box."""
-    saved = torch.load(run / BUFFER, map_location="cpu", weights_only=True)
+def replay_burials(run: Path, saved: dict) -> str:
+    """One Markdown table row: how ``run``'s saved replay buffer holds the goal's A under a box."""
     arrays = saved["arrays"]
     rows = np.arange(int(saved["size"]))
     a = arrays["goal"].numpy()[:, 0].astype(np.int64)
@@ -143,13 +142,14 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     if args.replay:
-        missing = [str(run) for run in args.runs if not (run / BUFFER).exists()]
+        buffers = {run: _load_buffer(run / BUFFER) for run in args.runs}  # the trainer's reader: format checked
+        missing = [str(run) for run, saved in buffers.items() if saved is None]
         if missing:
-            raise SystemExit(f"no {BUFFER} in {', '.join(missing)}: --replay reads runs trained with save_buffer")
+            raise SystemExit(f"no readable {BUFFER} in {', '.join(missing)}: --replay reads runs trained with save_buffer")
         print("| run | transitions | steps with A under a box | transitions that bury A | that free A |")
         print("|---|---:|---:|---:|---:|")
-        for run in args.runs:
-            print(replay_burials(run))
+        for run, saved in buffers.items():
+            print(replay_burials(run, saved))
         return
     for k, run in enumerate(args.runs):
         if k:
