@@ -50,6 +50,19 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   drops the grabbed box on A relates the action, that box and A, three tokens, which the goal
   queries' single attention over the others cannot combine, while after one round of
   self-attention the grabbed box's token can hold the action and A's offset together.
+- ``grab-sign``: the grab as the binary command it is. The env reads only the grab's sign (a
+  box is held while grab > 0), so Q(s, a) has a step at grab = 0 wherever a box is in reach,
+  which a smooth critic that reads the grab as one more input smears: at the burials of A its Q
+  of the burying grab and of the same step with the grab off differ by about 1% (median per
+  run -0.3% to +1.9%), while V of the buried state is a quarter to three fifths below V after
+  the grab off. Here each critic head reads the velocities alone and gives two values, Q with
+  the grab off and with it on; a stored action picks one by its sign. The actor's loss and the
+  critics' target take the expectation over the grab's sign exactly: with p = P(grab > 0) =
+  Phi(mu_grab / sigma_grab) of the actor's Gaussian (tanh keeps the sign), the value of a
+  sampled action is p Q_on + (1 - p) Q_off, so the actor's grab is moved by Q_on - Q_off itself,
+  as hybrid SAC does with a discrete action (Delalleau et al. 2019); the entropy term is SAC's
+  as it is. The deterministic policy's grab, tanh(mu), has the likelier sign. Stacking Box's
+  grab is the last action column.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 Every record here was made with one head per network, coil's default until 2026-12-24, so every
@@ -253,6 +266,65 @@ def critics_set_encoder(encoder_class):
     return make_encoder
 
 
+PLAIN_DISTRIBUTION = nets.Actor.distribution
+
+
+def grab_sign_encoder(kind, dims, extra_dim, config):
+    """``nets.make_encoder`` with the critics' extra input (the action) less its grab column."""
+    return nets.make_encoder(kind, dims, extra_dim - 1 if extra_dim else 0, config)
+
+
+def grab_sign_critic_init(self, encoder, action_dim, config, holding_column=None):
+    """``nets.TwinCritic`` whose heads read the velocities and give (Q with the grab off, on)."""
+    torch.nn.Module.__init__(self)
+    self.encoder, self.holding_column = encoder, holding_column
+    d = encoder.out_dim + action_dim - 1
+    head = lambda: nets.mlp(d, config.hidden, 2, config.mlp_layers)  # noqa: E731
+    self.q1, self.q2 = head(), head()
+    self.q1_holding, self.q2_holding = (head(), head()) if holding_column is not None else (None, None)
+
+
+def grab_sign_critic_forward(self, obs, action):
+    """Q1, Q2 of ``action`` (B,) each, the column its grab's sign picks; both columns are kept as
+    ``self.both`` (two (B, 2), off then on) for :func:`grab_expectation`."""
+    velocity = action[:, :-1]
+    x = torch.cat([self.encoder(obs, velocity), velocity], dim=-1)  # (B, F + A - 1)
+    self.both = tuple(nets.by_holding(obs, self.holding_column, free, held, x) for free, held in ((self.q1, self.q1_holding), (self.q2, self.q2_holding)))
+    on = (action[:, -1] > 0).long().unsqueeze(-1)  # (B, 1)
+    return tuple(q.gather(1, on).squeeze(-1) for q in self.both)
+
+
+def distribution_kept(self, obs):
+    """``nets.Actor.distribution``, keeping the last call's Gaussian as ``self.last`` (mu, log_std)."""
+    self.last = PLAIN_DISTRIBUTION(self, obs)
+    return self.last
+
+
+def grab_expectation(critic, actor) -> torch.Tensor:
+    """The twin critics' mean of p Q_on + (1 - p) Q_off at the actor's last sampled velocities,
+    p = P(grab > 0) under the actor's last Gaussian. (B,)"""
+    mu, log_std = actor.last
+    p_on = 0.5 * (1.0 + torch.erf(mu[:, -1] / (log_std[:, -1].exp() * 2**0.5)))  # (B,)
+    q1, q2 = (p_on * q[:, 1] + (1.0 - p_on) * q[:, 0] for q in critic.both)
+    return sac.twin_mean(q1, q2)
+
+
+@torch.no_grad()
+def soft_target_grab_sign(ac, batch, reward):
+    """``sac.soft_target`` with the next action's grab taken in expectation over its sign."""
+    a_next, logp_next = ac.actor(batch.next_obs, generator=ac.generator)
+    ac.critic_target(batch.next_obs, a_next)
+    return reward + ac.config.gamma * (1.0 - batch.done) * (grab_expectation(ac.critic_target, ac.actor) - ac.alpha * logp_next)
+
+
+def loss_pi_grab_sign(ac, obs):
+    """SAC's actor loss with the grab in expectation over its sign: its probability carries the
+    gradient of Q_on - Q_off."""
+    action, logp = ac.actor(obs, generator=ac.generator)
+    ac.critic(obs, action)
+    return (ac.alpha * logp - grab_expectation(ac.critic, ac.actor)).mean(), logp.detach()
+
+
 def patch(variant: str) -> None:
     if variant == "grab-aux":
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_with_aux, critic_forward_keeping_features
@@ -270,12 +342,17 @@ def patch(variant: str) -> None:
         sac.compute_loss_pi = loss_pi_optimistic
     elif variant == "edge-batches":
         ReplayBuffer.sample = sample_with_edges
+    elif variant == "grab-sign":
+        sac.make_encoder = grab_sign_encoder
+        nets.TwinCritic.__init__, nets.TwinCritic.forward = grab_sign_critic_init, grab_sign_critic_forward
+        nets.Actor.distribution = distribution_kept
+        sac.soft_target, sac.compute_loss_pi = soft_target_grab_sign, loss_pi_grab_sign
     # "plain": coil as it is, for --set alone
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "self-attention", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "self-attention", "grab-sign", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
