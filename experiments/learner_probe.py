@@ -89,10 +89,12 @@ Usage, one process per seed::
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2 4 --table --failures --burials
     python experiments/learner_probe.py self-attention --set net.holding_heads=true --campaign --seeds 0
+    python experiments/learner_probe.py grab-sign --set net.holding_heads=true --seeds 0 1 2 3
+    python experiments/learner_probe.py grab-sign --set net.holding_heads=true --campaign --method coil-forward --seeds 0 1 --table --failures --burials
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
 "Every layer twice as wide", "Separate heads for holding and not holding", "The action in every
-object's token", "One round of self-attention in the critics".
+object's token", "One round of self-attention in the critics", "The grab's two values".
 """
 
 from __future__ import annotations
