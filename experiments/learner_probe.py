@@ -63,6 +63,13 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   as hybrid SAC does with a discrete action (Delalleau et al. 2019); the entropy term is SAC's
   as it is. The deterministic policy's grab, tanh(mu), has the likelier sign. Stacking Box's
   grab is the last action column.
+- ``prioritized``: the SAC batch drawn with probability proportional to priority ** ``PER_ALPHA``,
+  a row's priority its last |TD error| (the twin mean's, plus ``PER_EPS``; a new row gets the
+  largest priority so far), each row's squared error weighted by (N P(i)) ** -``PER_BETA``
+  normalised by the batch's largest (prioritized replay, Schaul et al. 2016; alpha 0.6 and a fixed
+  beta 0.5, as Dopamine's Rainbow has them). ``burial_fit.py`` found the first burials of A, about
+  a hundred rows of 150,000, fitted 40-75% too high while random rows fit within 1%: rows of large
+  TD error, which this draws more often. The reward model's batches stay uniform.
 - ``plain``: no patch, for a config change alone (``--set sac.gamma=0.9``).
 
 Every record here was made with one head per network, coil's default until 2026-12-24, so every
@@ -90,11 +97,12 @@ Usage, one process per seed::
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2 4 --table --failures --burials
     python experiments/learner_probe.py self-attention --set net.holding_heads=true --campaign --seeds 0
     python experiments/learner_probe.py grab-sign --set net.holding_heads=true --seeds 0 1 2 3
+    python experiments/learner_probe.py prioritized --set net.holding_heads=true --seeds 0 1 2 3
     python experiments/learner_probe.py grab-sign --set net.holding_heads=true --campaign --method coil-forward --seeds 0 1 --table --failures --burials
 
 What each measured: docs/results.md, "Learner changes for a grab the reward pays little" and
 "Every layer twice as wide", "Separate heads for holding and not holding", "The action in every
-object's token", "One round of self-attention in the critics", "The grab's two values".
+object's token", "One round of self-attention in the critics", "The grab's two values", "The critics at the first burials".
 """
 
 from __future__ import annotations
@@ -327,6 +335,46 @@ def loss_pi_grab_sign(ac, obs):
     return (ac.alpha * logp - grab_expectation(ac.critic, ac.actor)).mean(), logp.detach()
 
 
+PER_ALPHA, PER_BETA, PER_EPS = 0.6, 0.5, 1e-3
+PLAIN_ADD = ReplayBuffer.add
+PRIORITIZED: dict = {}  # the last SAC batch's buffer, rows and weights, for its loss
+
+
+def add_with_priority(self, *args, **kwargs):
+    """``ReplayBuffer.add``, giving the new row the largest priority so far."""
+    row = self.pos
+    PLAIN_ADD(self, *args, **kwargs)
+    if not hasattr(self, "priority"):
+        self.priority, self.max_priority = np.zeros(self.capacity), 1.0
+    self.priority[row] = self.max_priority
+
+
+def sample_prioritized(self, batch_size, rng, relabel=0.0, changes=0.0):
+    """The agent's batch by priority (the reward model's, with change-rich rows, as it is)."""
+    if changes > 0:
+        return PLAIN_SAMPLE(self, batch_size, rng, relabel, changes)
+    p = self.priority[: self.size] ** PER_ALPHA
+    p /= p.sum()
+    idx = rng.choice(self.size, size=batch_size, p=p)
+    weight = (self.size * p[idx]) ** -PER_BETA
+    PRIORITIZED.update(buffer=self, rows=idx, weight=torch.as_tensor(weight / weight.max(), dtype=torch.float32))
+    return self._batch(idx, self._goals(idx, rng, relabel))
+
+
+def loss_q_prioritized(ac, batch, reward):
+    """``sac.compute_loss_q`` with each row's squared error weighted, and the rows' priorities set
+    to their |TD error|."""
+    target = sac.soft_target(ac, batch, reward)
+    q1, q2 = ac.critic(batch.obs, batch.action)
+    weight = PRIORITIZED["weight"].to(q1.device)
+    loss = (weight * (0.5 * (q1 - target) ** 2 + 0.5 * (q2 - target) ** 2)).mean()
+    error = (sac.twin_mean(q1, q2) - target).abs().detach().cpu().numpy() + PER_EPS
+    buffer = PRIORITIZED["buffer"]
+    buffer.priority[PRIORITIZED["rows"]] = error
+    buffer.max_priority = max(buffer.max_priority, float(error.max()))
+    return loss, {"q1": q1.detach().mean(), "q_target": target.mean()}
+
+
 def patch(variant: str) -> None:
     if variant == "grab-aux":
         nets.TwinCritic.__init__, nets.TwinCritic.forward = critic_init_with_aux, critic_forward_keeping_features
@@ -349,12 +397,15 @@ def patch(variant: str) -> None:
         nets.TwinCritic.__init__, nets.TwinCritic.forward = grab_sign_critic_init, grab_sign_critic_forward
         nets.Actor.distribution = distribution_kept
         sac.soft_target, sac.compute_loss_pi = soft_target_grab_sign, loss_pi_grab_sign
+    elif variant == "prioritized":
+        ReplayBuffer.add, ReplayBuffer.sample = add_with_priority, sample_prioritized
+        sac.compute_loss_q = loss_q_prioritized
     # "plain": coil as it is, for --set alone
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "self-attention", "grab-sign", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "self-attention", "grab-sign", "prioritized", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
