@@ -353,6 +353,8 @@ def sample_prioritized(self, batch_size, rng, relabel=0.0, changes=0.0):
     """The agent's batch by priority (the reward model's, with change-rich rows, as it is)."""
     if changes > 0:
         return PLAIN_SAMPLE(self, batch_size, rng, relabel, changes)
+    if not hasattr(self, "priority"):  # a buffer restored from buffer.pt on resume: its priorities were not saved
+        self.priority, self.max_priority = np.ones(self.capacity), 1.0
     p = self.priority[: self.size] ** PER_ALPHA
     p /= p.sum()
     idx = rng.choice(self.size, size=batch_size, p=p)
