@@ -57,13 +57,14 @@ def raw_with_hold_pay(self, batch):
 
 def campaign_run(seed: int, steps: int, method: str = "oracle", out: Path | None = None, overrides: tuple[str, ...] = ()) -> Path:
     """Train the campaign's 3-object run of ``method`` and ``seed`` (its config but for the step
-    count, the out folder, the buffer file and any ``SECTION.FIELD=VALUE`` of ``overrides``) with
-    whatever patch is in force, up to ``steps`` (resumable), into ``out`` (this probe's folder by
-    default); its directory."""
-    config = with_overrides(read_config(CAMPAIGN_RUNS / f"3obj-{method}-s{seed}"), list(overrides))
+    count, the out folder, no buffer file, then any ``SECTION.FIELD=VALUE`` of ``overrides``, such
+    as ``train.save_buffer=true`` for ``burial_fit.py``) with whatever patch is in force, up to
+    ``steps`` (resumable), into ``out`` (this probe's folder by default); its directory."""
+    config = read_config(CAMPAIGN_RUNS / f"3obj-{method}-s{seed}")
     out = out or CAMPAIGN_OUT / f"3obj-s{seed}"
-    train_config = dataclasses.replace(config.train, steps=steps, out=str(out), save_buffer=False)
-    train(dataclasses.replace(config, train=train_config), resume=(out / CHECKPOINT).exists())
+    config = dataclasses.replace(config, train=dataclasses.replace(config.train, steps=steps, out=str(out), save_buffer=False))
+    config = with_overrides(config, list(overrides))
+    train(config, resume=(out / CHECKPOINT).exists())
     return out
 
 
