@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from failures import under_a_box
+from failures import goal_a_under_a_box
 
 from coil.sac import soft_target, twin_mean
 from coil.trainer import BUFFER, _load_buffer, load_run
@@ -43,8 +43,7 @@ def first_burials(buffer) -> tuple[np.ndarray, np.ndarray]:
     """The rows that bury the goal's A, and those of them that are the first in their episode."""
     n = buffer.size
     rows = np.arange(n)
-    a = buffer.goal[:n, 0].astype(np.int64)
-    before, after = under_a_box(buffer.objects[:n])[rows, a], under_a_box(buffer.next_objects[:n])[rows, a]
+    before, after = goal_a_under_a_box(buffer.objects[:n], buffer.next_objects[:n], buffer.goal[:n])
     burials = np.flatnonzero(~before & after)
     starts = np.ones(n, dtype=bool)
     starts[1:] = ~buffer._follows(rows[:-1], rows[1:])  # row i begins an episode unless it follows row i - 1

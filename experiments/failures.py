@@ -121,13 +121,17 @@ def under_a_box(objects: np.ndarray) -> np.ndarray:
     return (same_xy & above).any(-1)
 
 
+def goal_a_under_a_box(objects: np.ndarray, next_objects: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) bool each, for stored transitions: the goal's A under a box before the step, and after it."""
+    rows, a = np.arange(len(goal)), goal[:, 0].astype(np.int64)
+    return under_a_box(objects)[rows, a], under_a_box(next_objects)[rows, a]
+
+
 def replay_burials(run: Path, saved: dict) -> str:
     """One Markdown table row: how ``run``'s saved replay buffer holds the goal's A under a box."""
     arrays = saved["arrays"]
-    rows = np.arange(int(saved["size"]))
-    a = arrays["goal"].numpy()[:, 0].astype(np.int64)
-    before, after = under_a_box(arrays["objects"].numpy())[rows, a], under_a_box(arrays["next_objects"].numpy())[rows, a]
-    return f"| {run} | {len(rows)} | {before.mean():.3f} | {(~before & after).sum()} | {(before & ~after).sum()} |"
+    before, after = goal_a_under_a_box(arrays["objects"].numpy(), arrays["next_objects"].numpy(), arrays["goal"].numpy())
+    return f"| {run} | {len(before)} | {before.mean():.3f} | {(~before & after).sum()} | {(before & ~after).sum()} |"
 
 
 def main() -> None:
