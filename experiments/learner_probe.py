@@ -340,12 +340,18 @@ PLAIN_ADD = ReplayBuffer.add
 PRIORITIZED: dict = {}  # the last SAC batch's buffer, rows and weights, for its loss
 
 
+def ensure_priorities(buffer: ReplayBuffer) -> None:
+    """Every row at priority 1 the first time: a fresh buffer, or one restored from buffer.pt on
+    resume, whose priorities were not saved."""
+    if not hasattr(buffer, "priority"):
+        buffer.priority, buffer.max_priority = np.ones(buffer.capacity), 1.0
+
+
 def add_with_priority(self, *args, **kwargs):
     """``ReplayBuffer.add``, giving the new row the largest priority so far."""
     row = self.pos
     PLAIN_ADD(self, *args, **kwargs)
-    if not hasattr(self, "priority"):
-        self.priority, self.max_priority = np.zeros(self.capacity), 1.0
+    ensure_priorities(self)
     self.priority[row] = self.max_priority
 
 
@@ -353,8 +359,7 @@ def sample_prioritized(self, batch_size, rng, relabel=0.0, changes=0.0):
     """The agent's batch by priority (the reward model's, with change-rich rows, as it is)."""
     if changes > 0:
         return PLAIN_SAMPLE(self, batch_size, rng, relabel, changes)
-    if not hasattr(self, "priority"):  # a buffer restored from buffer.pt on resume: its priorities were not saved
-        self.priority, self.max_priority = np.ones(self.capacity), 1.0
+    ensure_priorities(self)
     p = self.priority[: self.size] ** PER_ALPHA
     p /= p.sum()
     idx = rng.choice(self.size, size=batch_size, p=p)
