@@ -45,16 +45,20 @@ def _cross(u: np.ndarray, v: np.ndarray) -> float:
 
 
 def _edges_cross(p: np.ndarray, q: np.ndarray) -> bool:
-    """Whether any edge of polygon p properly crosses any edge of polygon q."""
+    """Whether any edge of polygon p properly crosses any edge of polygon q: each edge's ends lie
+    strictly on opposite sides of the other's line. Ends within rounding of the other's line do not
+    count (collinear edges give four cross products of order 1e-16 with random signs); where they
+    touch, the corner-to-segment distances in `distance` are already 0."""
     for k in range(4):
         a, b = p[k], p[(k + 1) % 4]
         for m in range(4):
             c, d = q[m], q[(m + 1) % 4]
+            eps = 1e-12 * np.linalg.norm(b - a) * np.linalg.norm(d - c)
             d1 = _cross(b - a, c - a)
             d2 = _cross(b - a, d - a)
             d3 = _cross(d - c, a - c)
             d4 = _cross(d - c, b - c)
-            if d1 * d2 < 0 and d3 * d4 < 0:
+            if min(abs(d1), abs(d2), abs(d3), abs(d4)) > eps and d1 * d2 < 0 and d3 * d4 < 0:
                 return True
     return False
 

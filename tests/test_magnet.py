@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 import magnet_reference as ref
@@ -91,8 +91,18 @@ def assert_kernel_matches_reference(squares, angle_tol, gap_tol, min_overlap):
         assert overlap == pytest.approx(m["overlap"], abs=1e-9)
 
 
+# an edge of each square on one line, 0.016 apart along it (found by CI): the reference once called
+# them crossing
+COLLINEAR_EDGES = (
+    np.array([0.5, -0.09999999999999999, -1.2364617859559544, 0.05]),
+    np.array([0.1310777755423036, -1.050368945235717, 3.4759271944287353, 0.7103492538129696]),
+)
+
+
 @settings(max_examples=2000, deadline=None)
 @given(near_pair(), tolerances)
+@example(COLLINEAR_EDGES, (0.25, 0.125, 0.0))
+@example(COLLINEAR_EDGES, (0.25, 0.015625, 0.0))
 def test_near_pairs_match_reference(pair, tol):
     assert_kernel_matches_reference(np.stack(pair), *tol)
 
@@ -123,6 +133,7 @@ def box2d_distance(sa, sb) -> float:
 
 @settings(max_examples=1500, deadline=None)
 @given(st.one_of(near_pair(), st.tuples(square(), square())))
+@example(COLLINEAR_EDGES)
 def test_distance_matches_box2d(pair):
     sa, sb = pair
     expected = box2d_distance(sa, sb)
