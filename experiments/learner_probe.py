@@ -417,7 +417,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
     parser.add_argument("--method", default="oracle", help="with --campaign: whose campaign config (oracle, coil-forward, ...)")
-    parser.add_argument("--set", dest="overrides", nargs="*", default=[], metavar="SECTION.FIELD=VALUE", help="config changes on top")
+    parser.add_argument("--set", dest="overrides", nargs="*", default=[], metavar="SECTION.FIELD=VALUE", help="config changes on top; the runs have one head per network unless net.holding_heads=true (coil's networks)")
     parser.add_argument("--tag", default=None, help="the record's folder; default: the variant")
     parser.add_argument("--table", action="store_true", help="only print the table of the finished runs")
     parser.add_argument("--failures", action="store_true", help="with --campaign: then failures.py --fresh on each finished run, under the patch")
