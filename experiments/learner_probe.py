@@ -44,6 +44,12 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   whether a step brings A into reach one between the action and A's offset; with the action in
   the agent's token only, the queries A and B must combine it with the other tokens through one
   attention; here each token can compute its own relation to the action.
+- ``action-in-a``: as ``action-in-objects``, but the action joins A's token alone (and the
+  agent's, as always). ``action-in-objects`` emptied COIL-Forward's parks with A clear on all
+  four seeds it ran (47 to 10), and on one of them, as on both of the oracle's, the policy took
+  to grabbing B at the start and holding it for the rest of the episode (holding B 4 to 18 on
+  COIL-Forward s0 + s1, 4 to 26 on the oracle's). A step into A's reach relates the action to A
+  alone; with the action kept out of B's token, does the gain stay and the grab of B go?
 - ``self-attention``: the critics' encoder runs one self-attention block over all its tokens (A, B,
   the other objects, the agent with the action) before the goal queries. ``action-in-objects``
   fixed COIL-Forward's parks but neither method's burials, and cost the oracle: whether a grab
@@ -95,6 +101,7 @@ Usage, one process per seed::
     python experiments/learner_probe.py plain --set net.holding_heads=true --tag holding-heads --campaign --seeds 0
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2
     python experiments/learner_probe.py action-in-objects --set net.holding_heads=true --campaign --method coil-forward --seeds 2 4 --table --failures --burials
+    python experiments/learner_probe.py action-in-a --set net.holding_heads=true --campaign --method coil-forward --seeds 1
     python experiments/learner_probe.py self-attention --set net.holding_heads=true --campaign --seeds 0
     python experiments/learner_probe.py grab-sign --set net.holding_heads=true --seeds 0 1 2 3
     python experiments/learner_probe.py prioritized --set net.holding_heads=true --seeds 0 1 2 3
@@ -244,6 +251,16 @@ class ActionInObjectsEncoder(nets.SetEncoder):
         return super().forward(type(obs)(objects, obs.agent, obs.goal), extra)
 
 
+class ActionInAEncoder(ActionInObjectsEncoder):
+    """``ActionInObjectsEncoder`` with the action in A's token alone (zeros in the others' rows),
+    for the critics: see ``action-in-a``."""
+
+    def forward(self, obs, extra=None):
+        is_a = torch.nn.functional.one_hot(obs.goal[:, 0], obs.objects.shape[1]).unsqueeze(-1)  # (B, N, 1)
+        objects = torch.cat([obs.objects, is_a * extra[:, None]], dim=-1)  # (B, N, D + A)
+        return nets.SetEncoder.forward(self, type(obs)(objects, obs.agent, obs.goal), extra)
+
+
 class SelfAttentionEncoder(nets.SetEncoder):
     """``nets.SetEncoder`` with one self-attention block over all its tokens before the goal
     queries, for the critics: see ``self-attention``. Every token queries every token (the others'
@@ -391,6 +408,8 @@ def patch(variant: str) -> None:
         sac.compute_loss_q = loss_q_ensemble
     elif variant == "action-in-objects":
         sac.make_encoder = critics_set_encoder(ActionInObjectsEncoder)
+    elif variant == "action-in-a":
+        sac.make_encoder = critics_set_encoder(ActionInAEncoder)
     elif variant == "self-attention":
         sac.make_encoder = critics_set_encoder(SelfAttentionEncoder)
     elif variant == "wide-critic":
@@ -412,7 +431,7 @@ def patch(variant: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "self-attention", "grab-sign", "prioritized", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
+    parser.add_argument("variant", choices=["grab-aux", "ensemble", "wide-critic", "action-in-objects", "action-in-a", "self-attention", "grab-sign", "prioritized", "optimism", "edge-batches", "plain"], help="plain: no patch (with --set)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--steps", type=int, default=None, help="default: 15,000 (the diagnostic), 150,000 (--campaign)")
     parser.add_argument("--campaign", action="store_true", help="the campaign's 3-object run instead of the grab diagnostic")
