@@ -45,10 +45,10 @@ coil's SAC for the whole process, trains the oracle on the grab diagnostic (``gr
   the agent's token only, the queries A and B must combine it with the other tokens through one
   attention; here each token can compute its own relation to the action.
 - ``action-in-a``: as ``action-in-objects``, but the action joins A's token alone (and the
-  agent's, as always). ``action-in-objects`` emptied COIL-Forward's parks with A clear on all
-  four seeds it ran (47 to 10), and on one of them, as on both of the oracle's, the policy took
-  to grabbing B at the start and holding it for the rest of the episode (holding B 4 to 18 on
-  COIL-Forward s0 + s1, 4 to 26 on the oracle's). A step into A's reach relates the action to A
+  agent's, as always). ``action-in-objects`` cut COIL-Forward's parks with A clear on all
+  five seeds (60 to 16), and on one of them, as on both of the oracle's, the policy took
+  to grabbing B at the start and holding it for the rest of the episode (holding B 5 to 21 on
+  COIL-Forward s0, s1, s3, 4 to 26 on the oracle's). A step into A's reach relates the action to A
   alone; with the action kept out of B's token, does the gain stay and the grab of B go?
 - ``self-attention``: the critics' encoder runs one self-attention block over all its tokens (A, B,
   the other objects, the agent with the action) before the goal queries. ``action-in-objects``
