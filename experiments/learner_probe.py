@@ -246,8 +246,12 @@ class ActionInObjectsEncoder(nets.SetEncoder):
     def __init__(self, object_dim, agent_dim, extra_dim, config):
         super().__init__(object_dim + extra_dim, agent_dim, extra_dim, config)
 
+    def object_action(self, obs, extra):
+        """The action each object's row gets (B, N, A): the same in every row."""
+        return extra[:, None].expand(-1, obs.objects.shape[1], -1)
+
     def forward(self, obs, extra=None):
-        objects = torch.cat([obs.objects, extra[:, None].expand(-1, obs.objects.shape[1], -1)], dim=-1)  # (B, N, D + A)
+        objects = torch.cat([obs.objects, self.object_action(obs, extra)], dim=-1)  # (B, N, D + A)
         return super().forward(type(obs)(objects, obs.agent, obs.goal), extra)
 
 
@@ -255,10 +259,9 @@ class ActionInAEncoder(ActionInObjectsEncoder):
     """``ActionInObjectsEncoder`` with the action in A's token alone (zeros in the others' rows),
     for the critics: see ``action-in-a``."""
 
-    def forward(self, obs, extra=None):
+    def object_action(self, obs, extra):
         is_a = torch.nn.functional.one_hot(obs.goal[:, 0], obs.objects.shape[1]).unsqueeze(-1)  # (B, N, 1)
-        objects = torch.cat([obs.objects, is_a * extra[:, None]], dim=-1)  # (B, N, D + A)
-        return nets.SetEncoder.forward(self, type(obs)(objects, obs.agent, obs.goal), extra)
+        return is_a * extra[:, None]
 
 
 class SelfAttentionEncoder(nets.SetEncoder):
